@@ -244,7 +244,13 @@ def _sil(args: list[str], timeout_s: float) -> tuple[float, dict, float]:
         if not path.exists():
             raise RuntimeError(f"sil {' '.join(args)} wrote no summary (rc {proc.returncode}): "
                                f"{proc.stderr.strip().splitlines()[-1:]}")
-        return wall, json.loads(path.read_text()), t_spawn
+        summary = json.loads(path.read_text())
+        started = summary.get("started_unix_s")
+        if started is None or started < t_spawn:
+            # a summary this command did not write (a refused --out keeps the earlier one)
+            raise RuntimeError(f"sil {' '.join(args)}: summary.json is not from this run "
+                               f"(rc {proc.returncode})")
+        return wall, summary, t_spawn
 
 
 def startup_figures() -> tuple[float | None, float, float, float]:

@@ -214,12 +214,18 @@ def _cmd_busload(args: argparse.Namespace) -> int:
     return dbc_main(["busload", "--bitrate", str(args.bitrate)])
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The ``sil`` parser. Given the arguments to parse, a ``run`` or ``busload`` command
+    gets a parser without the study, sweep, envelope and fit-tire subcommands (whose
+    modules take a few hundred ms to import); anything else gets them all."""
+    command = next((a for a in argv if not a.startswith("-")), None) if argv is not None else None
     parser = OneLineParser(prog="sil", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     _add_run_parser(sub)
     p = sub.add_parser("busload", help="worst-case bus load of the DBC", error_prog="sil")
     p.add_argument("--bitrate", type=int, default=500_000)
+    if command in ("run", "busload"):
+        return parser
     from sil.study.runner import add_study_parser
     add_study_parser(sub)
     from sil.batch.cli import add_envelope_parser, add_sweep_parser
@@ -238,13 +244,35 @@ def run_parser() -> argparse.ArgumentParser:
     return sub.choices["run"]
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    from sil.batch.cli import cmd_envelope, cmd_sweep
+def _cmd_study(args: argparse.Namespace) -> int:
     from sil.study.runner import cmd_study
+
+    return cmd_study(args)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from sil.batch.cli import cmd_sweep
+
+    return cmd_sweep(args)
+
+
+def _cmd_envelope(args: argparse.Namespace) -> int:
+    from sil.batch.cli import cmd_envelope
+
+    return cmd_envelope(args)
+
+
+def _cmd_fit_tire(args: argparse.Namespace) -> int:
     from sil.tirefit import cmd_fit_tire
-    handlers = {"run": _cmd_run, "busload": _cmd_busload, "study": cmd_study,
-                "sweep": cmd_sweep, "envelope": cmd_envelope, "fit-tire": cmd_fit_tire}
+
+    return cmd_fit_tire(args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(argv).parse_args(argv)
+    handlers = {"run": _cmd_run, "busload": _cmd_busload, "study": _cmd_study,
+                "sweep": _cmd_sweep, "envelope": _cmd_envelope, "fit-tire": _cmd_fit_tire}
     return handlers[args.command](args)
 
 

@@ -10,6 +10,7 @@ with plant row k (the first ECU release in [t_k, t_k + period)).
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass, field
@@ -111,12 +112,26 @@ def read_jsonl(path: Path) -> list[dict]:
     return rows
 
 
+@functools.cache
+def _wheel_names(column: str) -> tuple[str, ...]:
+    return tuple(f"{column}_{name}" for name in WHEEL_NAMES)
+
+
+# the AFV vertex columns of each wheel, (fx, fy) per vertex in trace order
+_AFV_NAMES = tuple(
+    tuple((f"afv_{name}_{k}_fx", f"afv_{name}_{k}_fy") for k in range(AFV_VERTICES))
+    for name in WHEEL_NAMES
+)
+
+
 def _wheels(row: dict, key: str, column: str, out: dict) -> None:
     values = row.get(key)
     if values is None:
         return
-    for name, v in zip(WHEEL_NAMES, values, strict=True):
-        out[f"{column}_{name}"] = float(v)
+    if isinstance(values, np.ndarray):
+        values = values.tolist()
+    for name, v in zip(_wheel_names(column), values, strict=True):
+        out[name] = float(v)
 
 
 def build_trace(plant_rows: list[dict], ecu_rows: list[dict], period_s: float = 0.010) -> Trace:
@@ -158,7 +173,7 @@ def _ecu_columns(erow: dict, row: dict) -> None:
     _wheels(erow, "steer_cmd_rad", "steer_cmd_rad", row)
     polygons = erow.get("polygons")
     if polygons is not None:
-        for w, name in enumerate(WHEEL_NAMES):
-            for k, vertex in enumerate(polygons[w][:AFV_VERTICES]):
-                row[f"afv_{name}_{k}_fx"] = float(vertex[0])
-                row[f"afv_{name}_{k}_fy"] = float(vertex[1])
+        for names, wheel in zip(_AFV_NAMES, polygons, strict=False):
+            for (fx_name, fy_name), vertex in zip(names, wheel, strict=False):
+                row[fx_name] = float(vertex[0])
+                row[fy_name] = float(vertex[1])

@@ -25,7 +25,7 @@ from sil.rig.transport import (
     inside_private_netns,
     netns_prefix,
 )
-from sil.scenario import cache as maneuver_cache
+from sil.rig.validate import build_maneuver  # noqa: F401  (also sil.rig.run.build_maneuver)
 from sil.scenario import metrics
 from sil.scenario.maneuvers import Maneuver
 from sil.scenario.trace import Trace
@@ -37,9 +37,20 @@ FEEDBACK_KEYS = (
 )
 NETNS_STOP_S = 2.5  # for the namespace child to stop both processes and write its record
 WALL_CLOCK_FIELDS = ("ecu_step_ms", "wall_s", "realtime_factor", "created", "out_dir",
-                     "loop_wall_s", "first_cycle_unix_s")
-# maneuvers whose length is free (the others end where their course ends)
-FREE_LENGTH = ("circle", "step-yaw")
+                     "loop_wall_s", "first_cycle_unix_s", "started_unix_s",
+                     "process_started_unix_s")
+
+
+def process_started_unix_s() -> float | None:
+    """When this process started (Unix time, to the kernel's 10 ms tick), or None where
+    /proc cannot say: ``first_cycle_unix_s`` minus this is a command's start-up time."""
+    try:
+        with open("/proc/self/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+        started_since_boot_s = int(fields[19]) / os.sysconf("SC_CLK_TCK")
+        return time.time() - (time.clock_gettime(time.CLOCK_BOOTTIME) - started_since_boot_s)
+    except (OSError, IndexError, ValueError, AttributeError):
+        return None
 
 
 def default_out_dir(cfg: RunConfig, root: Path = Path("runs")) -> Path:
@@ -100,17 +111,6 @@ def run_realtime_records(cfg: RunConfig, out: Path, transport: Transport, durati
     return records.RunRecords.from_realtime(raw, out)
 
 
-def build_maneuver(cfg: RunConfig):
-    """The run's maneuver (from the maneuver cache), ``cfg.duration_s`` applied where free."""
-    kwargs: dict = {"speed_mps": cfg.speed_mps}
-    if cfg.duration_s is not None:
-        if cfg.maneuver not in FREE_LENGTH:
-            raise ValueError(f"a duration applies to {' and '.join(FREE_LENGTH)} only; "
-                             f"{cfg.maneuver} ends with its course")
-        kwargs["duration_s"] = float(cfg.duration_s)
-    return maneuver_cache.build(cfg.maneuver, **kwargs)
-
-
 def run(cfg: RunConfig, out: Path | None = None, interface: str | None = None,
         channel: str | None = None, progress: bool = True, plots: bool = True,
         force: bool = False, plot_worker: PlotWorker | None = None) -> dict:
@@ -124,11 +124,11 @@ def run(cfg: RunConfig, out: Path | None = None, interface: str | None = None,
     of the launcher itself. With a ``plot_worker`` the figures are handed to it (the
     caller joins it, e.g. after printing the summary); ``plots`` then does not apply.
     """
-    validate.check_config(cfg)
+    started_unix_s = time.time()
+    man = validate.check_config(cfg)
     validate.check_bus(cfg.mode, interface, channel)
     out = out or default_out_dir(cfg)
     validate.prepare_out(out, force)
-    man = build_maneuver(cfg)
     reference_file.save(man.reference, out / "reference.json")
     t_wall = time.perf_counter()
     transport_desc = "python-can virtual (in-process, virtual time)"
@@ -160,6 +160,9 @@ def run(cfg: RunConfig, out: Path | None = None, interface: str | None = None,
     trace.to_csv(out / "trace.csv")
     bus = buscheck.check_blf(out / "bus.blf", frames_sent=frames_sent_total(raw))
     summary = compose_summary(cfg, man, trace, raw, bus, transport_desc, wall_s, out)
+    # which invocation wrote this summary, and when its process started
+    summary["started_unix_s"] = started_unix_s
+    summary["process_started_unix_s"] = process_started_unix_s()
     summary = outcome.write_summary(out / "summary.json", summary)
     if plot_worker is not None:
         plot_worker.submit(man, cfg.constraint, trace, out)

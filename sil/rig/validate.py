@@ -19,6 +19,12 @@ from dbc.validate import BUDGET_MS, MU, SPEED_KMH, InputError
 from ecu.calibration import Calibration
 from plant import VehicleParams
 from sil.rig.config import RunConfig
+from sil.scenario import cache as maneuver_cache
+from sil.scenario import maneuvers
+from sil.scenario.maneuvers import Maneuver
+
+# maneuvers whose length is free (the others end where their course ends)
+FREE_LENGTH = ("circle", "step-yaw")
 
 RECORD_FILES = (
     "summary.json", "bus.blf", "trace.csv", "reference.json", "ecu_stats.json",
@@ -28,10 +34,9 @@ RECORD_FILES = (
 )
 """What a run writes into its out folder (a later run must never read an earlier one's)."""
 
-def check_config(cfg: RunConfig) -> None:
-    """Numbers in range, files loadable, fault specs well formed."""
-    from sil.scenario import maneuvers
-
+def check_config(cfg: RunConfig) -> Maneuver:
+    """Numbers in range, files loadable, fault specs well formed; the run's maneuver
+    (built here once, through the maneuver cache, since building is its check)."""
     if cfg.maneuver not in maneuvers.NAMES:
         raise InputError(f"unknown maneuver {cfg.maneuver!r} (one of "
                          f"{', '.join(maneuvers.NAMES)})")
@@ -58,9 +63,21 @@ def check_config(cfg: RunConfig) -> None:
         raise InputError(f"--calibration: {exc}") from None
 
     try:
-        maneuvers.build(cfg.maneuver, speed_mps=cfg.speed_mps)
+        return build_maneuver(cfg)
     except ValueError as exc:
         raise InputError(f"{cfg.maneuver} at {cfg.speed_kmh:g} km/h: {exc}") from None
+
+
+def build_maneuver(cfg: RunConfig) -> Maneuver:
+    """The run's maneuver (from the maneuver cache), ``cfg.duration_s`` applied where free;
+    ValueError for a speed or duration the maneuver cannot take."""
+    kwargs: dict = {"speed_mps": cfg.speed_mps}
+    if cfg.duration_s is not None:
+        if cfg.maneuver not in FREE_LENGTH:
+            raise ValueError(f"a duration applies to {' and '.join(FREE_LENGTH)} only; "
+                             f"{cfg.maneuver} ends with its course")
+        kwargs["duration_s"] = float(cfg.duration_s)
+    return maneuver_cache.build(cfg.maneuver, **kwargs)
 
 
 def check_bus(mode: str, interface: str | None, channel: str | None) -> None:

@@ -214,10 +214,13 @@ class Trace:
         names = list(self._data)
         cols = [self._data[n] for n in names]
         with Path(path).open("w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(names)
-            for i in range(self._n):
-                writer.writerow([repr(c[i]) for c in cols])
+            csv.writer(fh).writerow(names)
+            # the rows as csv.writer writes floats (never quoted, CRLF), joined directly:
+            # the writer's call per row costs a third of the time
+            if not cols:
+                fh.write("\r\n" * self._n)
+            fh.write("".join(",".join(map(repr, row)) + "\r\n"
+                             for row in zip(*cols, strict=True)))
 
     @classmethod
     def from_csv(cls, path: str | Path) -> Trace:

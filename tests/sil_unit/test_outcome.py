@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 
 import can
@@ -16,6 +17,7 @@ import pytest
 
 import dbc
 from dbc.types import Commands, EcuStatus
+from sil import cli
 from sil.rig import buscheck, outcome, validate
 from sil.rig.config import RunConfig
 from sil.rig.records import read_jsonl
@@ -96,6 +98,29 @@ def test_a_run_where_nothing_happened_is_invalid() -> None:
     assert outcome.invalid_reasons(ok, [{"mode": "startup"}, {"mode": "normal"}]) == []
     lossy = {"bus_check": dict(ok["bus_check"], frames_lost_in_log=3)}
     assert outcome.invalid_reasons(lossy, [{"mode": "normal"}]) == ["frames_lost_in_log: 3"]
+
+
+def test_a_refused_rerun_keeps_the_earlier_summary_and_its_stamps_say_so(tmp_path) -> None:
+    """Re-running into the same --out without --force is refused (exit 2) and leaves the
+    earlier summary as it was: its ``started_unix_s`` names the invocation that wrote it
+    (before the refused one began), so a timing read from it is recognisably stale."""
+    argv = ["run", "step-yaw", "--mode", "lockstep", "--duration", "1.5", "--no-plots",
+            "--quiet", "--out", str(tmp_path)]
+    before = time.time()
+    assert cli.main(argv) == 0
+    first = json.loads((tmp_path / "summary.json").read_text())
+    after = time.time()
+    assert before <= first["started_unix_s"] <= first["first_cycle_unix_s"] <= after
+    assert first["process_started_unix_s"] <= first["started_unix_s"]
+    refused_at = time.time()
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2
+    again = json.loads((tmp_path / "summary.json").read_text())
+    assert again == first and again["started_unix_s"] < refused_at
+    assert cli.main([*argv, "--force"]) == 0
+    forced = json.loads((tmp_path / "summary.json").read_text())
+    assert forced["started_unix_s"] >= refused_at
 
 
 def test_truncated_last_jsonl_line_is_left_out(tmp_path: Path) -> None:
