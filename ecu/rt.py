@@ -1,4 +1,5 @@
-"""Real-time process setup: SCHED_FIFO priority, CPU affinity, garbage collector.
+"""Real-time process setup: SCHED_FIFO priority (or a lower niceness where that is
+denied), CPU affinity, garbage collector.
 
 Each request is tried and its outcome reported; a denied request never stops the
 process (a developer laptop or a container may not allow SCHED_FIFO).
@@ -9,11 +10,22 @@ from __future__ import annotations
 import gc
 import os
 
+FALLBACK_NICE = -10
+"""Niceness asked for when SCHED_FIFO is denied (granted where RLIMIT_NICE or
+CAP_SYS_NICE allow it): the ECU then still wins the CPU against the plant and the bus
+logger at niceness 0 or above."""
+
 
 def configure_realtime(
-    priority: int | None = 50, cpu: int | None = None, gc_freeze: bool = True
+    priority: int | None = 50, cpu: int | None = None, gc_freeze: bool = True,
+    fallback_nice: int | None = FALLBACK_NICE,
 ) -> dict:
-    """Ask for real-time scheduling; return what was granted, for the run record."""
+    """Ask for real-time scheduling; return what was granted, for the run record.
+
+    SCHED_FIFO at ``priority`` first; where that is denied, a lower niceness
+    (``fallback_nice``) under the normal scheduler; where that is denied too, the
+    process runs as it is, and the record says so (``sched_error``, ``nice_error``).
+    """
     got: dict[str, object] = {
         "sched": "other", "priority": 0, "cpu_affinity": None, "gc": "enabled"
     }
@@ -23,6 +35,14 @@ def configure_realtime(
             got.update(sched="fifo", priority=priority)
         except (PermissionError, OSError) as exc:
             got["sched_error"] = str(exc)
+    denied = priority is not None and got["sched"] != "fifo"
+    if denied and fallback_nice is not None and hasattr(os, "setpriority"):
+        try:
+            if os.getpriority(os.PRIO_PROCESS, 0) > fallback_nice:
+                os.setpriority(os.PRIO_PROCESS, 0, fallback_nice)
+            got["nice"] = os.getpriority(os.PRIO_PROCESS, 0)
+        except (PermissionError, OSError) as exc:
+            got["nice_error"] = str(exc)
     if cpu is not None and hasattr(os, "sched_setaffinity"):
         try:
             os.sched_setaffinity(0, {cpu})

@@ -12,7 +12,7 @@ import json
 import math
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,9 +20,44 @@ import can
 import numpy as np
 
 import dbc
+from dbc.codec import sensor_specs
 from ecu.node import EcuCore, cycle_row
 from ecu.rt import collect_if_idle
 from ecu.schedule import PeriodicSchedule
+
+
+class SensorBurst:
+    """Says when this period's sensor burst is complete, so a cycle need not wait for the
+    bus to fall idle after the burst's last frame.
+
+    A message with cycle time T is expected in a burst when it was last received at least
+    T - period/2 before the burst began (a 20 ms message in every other burst); one never
+    received is not expected. The burst is complete once every expected message has been
+    received since it began. A frame that is missing (dropped, delayed) leaves the burst
+    incomplete, and the drain ends on the idle rule instead; with nothing expected (no
+    history yet) completeness is unknown, likewise.
+    """
+
+    def __init__(self, cycle_times_s: Mapping[int, float], period_s: float) -> None:
+        self._cycle_s = dict(cycle_times_s)
+        self._margin_s = 0.5 * period_s
+        self._last_rx: dict[int, float] = {}
+        self._waiting: set[int] = set()
+        self._known = False
+
+    def begin(self, now: float) -> None:
+        """A new burst starts at ``now``: note which messages it should bring."""
+        self._waiting = {fid for fid, t in self._last_rx.items()
+                         if now - t >= self._cycle_s[fid] - self._margin_s}
+        self._known = bool(self._waiting)
+
+    def received(self, frame_id: int, now: float) -> bool:
+        """Note a frame received at ``now``; True when the burst is complete."""
+        if frame_id in self._cycle_s:
+            self._last_rx[frame_id] = now
+            self._waiting.discard(frame_id)
+        return self._known and not self._waiting
+
 
 DelayHook = Callable[[int, float], float]
 """Test-only fault hook: (cycle index, seconds since start) -> extra compute delay [s]."""
@@ -48,9 +83,15 @@ class RunnerStats:
     missed_command_periods: int = 0
     late_wakeups: int = 0
     paced_cycles: int = 0
+    complete_bursts: int = 0  # cycles whose drain ended on a complete sensor burst
     step_ms: list[float] = field(default_factory=list)
     sensor_to_command_ms: list[float] = field(default_factory=list)
     wake_lateness_ms: list[float] = field(default_factory=list)
+    # the sensor-to-command path in parts: the newest sensor frame's kernel receive stamp
+    # to the start of the cycle's computation (delivery, waiting for the burst, intake),
+    # and the end of the computation to the last frame sent (encode, monitor, send)
+    rx_to_compute_ms: list[float] = field(default_factory=list)
+    compute_to_sent_ms: list[float] = field(default_factory=list)
 
 
 class EcuRunner:
@@ -62,7 +103,7 @@ class EcuRunner:
         bus: can.BusABC,
         period_s: float = 0.010,
         budget_s: float | None = None,
-        align_offset_s: float = 0.00015,
+        align_offset_s: float = 0.0,
         burst_wait_s: float = 0.0015,
         burst_idle_s: float = 0.0001,
         delay_hook: DelayHook | None = None,
@@ -85,6 +126,11 @@ class EcuRunner:
         self._last_sensor_rx = float("nan")
         self._last_command_sent = -math.inf
         self._sensor_ids = dbc.SENSOR_FRAME_IDS
+        self._burst = SensorBurst({spec.frame_id: spec.cycle_time_s for spec in sensor_specs()},
+                                  period_s)
+        self._burst_complete = False
+        # kernel receive time (bus clock) of the newest sensor frame, when the bus gives one
+        self._last_sensor_stamp = math.nan
 
     def stop(self, *_args: object) -> None:
         self._stop = True
@@ -109,9 +155,12 @@ class EcuRunner:
         return now
 
     def _feed(self, msg: can.Message) -> bool:
+        """Hand a frame to the core; True for a sensor frame."""
         self.core.feed(msg)
         if msg.arbitration_id in self._sensor_ids:
-            self._last_sensor_rx = self.clock()
+            self._last_sensor_rx = now = self.clock()
+            self._last_sensor_stamp = msg.timestamp
+            self._burst_complete = self._burst.received(msg.arbitration_id, now)
             return True
         return False
 
@@ -119,15 +168,18 @@ class EcuRunner:
         """Take every queued frame, then the rest of this period's sensor burst.
 
         The release is phased just after the burst starts; frames of the burst come some
-        microseconds apart, so the burst is complete when the bus has been idle for
+        microseconds apart: the burst is complete when every message it should bring has
+        come (:class:`SensorBurst`), or else when the bus has been idle for
         ``burst_idle_s`` after a sensor frame. The wait is bounded by ``burst_wait_s``
         after the release: with the plant silent the cycle runs on what it has.
         """
+        self._burst.begin(self.clock())
+        self._burst_complete = False
         got = False
         while (msg := self.bus.recv(timeout=0.0)) is not None:
             got |= self._feed(msg)
         t_limit = t_release + self.burst_wait_s
-        while True:
+        while not self._burst_complete:
             left = t_limit - self.clock()
             timeout = min(self.burst_idle_s, left) if got else left
             if timeout <= 0.0:
@@ -137,12 +189,15 @@ class EcuRunner:
                 return
             got |= self._feed(msg)
 
-    def _align(self, timeout_s: float, bursts: int = 1) -> float:
-        """Phase the schedule just after the plant's sensor bursts.
+    def _align(self, timeout_s: float, bursts: int = 5) -> float:
+        """Phase the schedule on the plant's sensor bursts.
 
         Watches ``bursts`` sensor bursts and takes the earliest phase seen (the burst
         least delayed by scheduling noise), so one late first burst does not shift the
-        schedule for the whole run. Returns the first release time.
+        schedule for the whole run; the release is ``align_offset_s`` after it. With the
+        default 0 the ECU is awake when a burst arrives and takes its frames as they
+        come (a later release only lets them queue: 0.15 ms later cost as much in
+        sensor-to-command latency). Returns the first release time.
         """
         deadline = self.clock() + timeout_s
         phases: list[float] = []
@@ -182,12 +237,15 @@ class EcuRunner:
                 stats.late_wakeups += 1
             self._drain(release.t_release_s)
             t_compute = self.clock()
+            stats.complete_bursts += self._burst_complete
+            rx_to_compute_s = time.time() - self._last_sensor_stamp
             injected_s = 0.0
             if self.delay_hook is not None:
                 injected_s = self.delay_hook(release.index, release.t_release_s - t0)
                 if injected_s > 0.0:
                     time.sleep(injected_s)
             result = self.core.cycle(now=t_compute, overrun_last_cycle=overran)
+            t_computed = self.clock()
             stats.cycles += 1
             stats.step_ms.append(result.step_us * 1e-3)
             now = self._pace(result, release.deadline_s)
@@ -204,6 +262,11 @@ class EcuRunner:
             if not overran and result.command_frames:
                 self._last_command_sent = t_sent
                 stats.sensor_to_command_ms.append((t_sent - self._last_sensor_rx) * 1e3)
+                stats.compute_to_sent_ms.append((t_sent - t_computed) * 1e3)
+                # bus stamps in Unix time (SocketCAN, udp_multicast, virtual); a bus
+                # with another clock gives no plausible figure and is left out
+                if 0.0 <= rx_to_compute_s < 1.0:
+                    stats.rx_to_compute_ms.append(rx_to_compute_s * 1e3)
             if self._rows_file is not None:
                 row = cycle_row(result, release.t_release_s, t_sent, overran)
                 if injected_s > 0.0:  # a test's fault: its cycle is found by this mark
@@ -225,9 +288,15 @@ class EcuRunner:
             "missed_command_periods": s.missed_command_periods,
             "late_wakeups": s.late_wakeups,
             "paced_cycles": s.paced_cycles,
+            "complete_bursts": s.complete_bursts,
             "ecu_step_ms": _percentiles(s.step_ms),
             "sensor_to_command_ms": _percentiles(s.sensor_to_command_ms),
             "wake_lateness_ms": _percentiles(s.wake_lateness_ms),
+            "latency_breakdown_ms": {
+                "sensor_rx_to_compute": _percentiles(s.rx_to_compute_ms),
+                "compute": _percentiles(s.step_ms),
+                "compute_to_sent": _percentiles(s.compute_to_sent_ms),
+            },
             "deadline_budget_ms": self.budget_s * 1e3,
         }
 

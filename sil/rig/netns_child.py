@@ -33,7 +33,7 @@ def main() -> int:
         else:
             raw = run_processes(cfg, out, netns_transport(), out / "reference.json", duration,
                                 _print_progress(duration) if progress == "1" else None,
-                                stop=stop.event)
+                                stop=stop.event, lower_logger=True)
     raw["interrupted_by"] = stop.which
     (out / "realtime_raw.json").write_text(json.dumps(raw))
     return 0

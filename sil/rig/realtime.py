@@ -124,6 +124,25 @@ def _enlarge_receive_buffer(bus: can.BusABC, size: int = 8 << 20) -> int | None:
     return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
 
 
+LOGGER_NICE = 10
+"""Niceness added to the bus logger once both processes run: it stamps nothing itself
+(the kernel stamps each frame on receipt), so it may wait; without SCHED_FIFO the ECU
+and the plant then do not share the CPU with it on equal terms."""
+
+
+def _lower_logger_priority() -> int | None:
+    """Raise this thread's niceness by ``LOGGER_NICE`` (always allowed; children started
+    later would inherit it, so this comes after both processes are up). Returns the new
+    niceness, or None where the OS does not allow it."""
+    try:
+        tid = threading.get_native_id()
+        nice = os.getpriority(os.PRIO_PROCESS, tid) + LOGGER_NICE
+        os.setpriority(os.PRIO_PROCESS, tid, nice)
+        return os.getpriority(os.PRIO_PROCESS, tid)
+    except (AttributeError, OSError):
+        return None
+
+
 def run_processes(
     cfg: RunConfig,
     out: Path,
@@ -132,6 +151,7 @@ def run_processes(
     duration_s: float,
     progress: Callable[[float, dict], None] | None = None,
     stop: threading.Event | None = None,
+    lower_logger: bool = False,
 ) -> dict:
     """Run one real-time SIL in the current network namespace; return the raw records.
 
@@ -139,7 +159,9 @@ def run_processes(
     interrupt (``stop`` set, e.g. by a signal handler) ends the run early, both
     processes are stopped (SIGTERM, then SIGKILL after ``STOP_GRACE_S``) and the raw
     record says what happened. ``bus.blf`` is open from before the first process starts
-    until both have exited, so it holds every frame they sent.
+    until both have exited, so it holds every frame they sent. ``lower_logger``: the
+    logging thread lowers its priority once both processes run (for a process that does
+    nothing else afterwards: the niceness cannot be taken back without privileges).
     """
     stop = stop or threading.Event()
     plan = FaultPlan.parse(cfg.faults)
@@ -171,6 +193,7 @@ def run_processes(
     foreign_thread: threading.Thread | None = None
     foreign_bus: can.BusABC | None = None
     startup_failure: dict | None = None
+    logger_nice: int | None = None
     blf = can.BLFWriter(out / "bus.blf")
 
     def log_pending() -> None:
@@ -195,6 +218,7 @@ def run_processes(
         except StartupError as exc:
             startup_failure = {"process": exc.process, "rc": exc.rc, "reason": exc.reason}
         if startup_failure is None:
+            logger_nice = _lower_logger_priority() if lower_logger else None
             t_start = time.monotonic()
             end = t_start + duration_s + 0.3
             if plan.foreign:
@@ -262,7 +286,8 @@ def run_processes(
         logger_bus.shutdown()
     return {"return_codes": rcs, "frames_logged": frames, "killed": killed,
             "foreign_sent": foreign_sent, "terminated_by_launcher": terminated,
-            "startup_failure": startup_failure, "logger_receive_buffer_bytes": rcvbuf}
+            "startup_failure": startup_failure, "logger_receive_buffer_bytes": rcvbuf,
+            "logger_nice": logger_nice}
 
 
 def _status_dict(status: dbc.types.EcuStatus | None) -> dict:

@@ -38,7 +38,7 @@ FEEDBACK_KEYS = (
 NETNS_STOP_S = 2.5  # for the namespace child to stop both processes and write its record
 WALL_CLOCK_FIELDS = ("ecu_step_ms", "wall_s", "realtime_factor", "created", "out_dir",
                      "loop_wall_s", "first_cycle_unix_s", "started_unix_s",
-                     "process_started_unix_s")
+                     "process_started_unix_s", "ecu_latency_breakdown_ms")
 
 
 def process_started_unix_s() -> float | None:
@@ -223,6 +223,10 @@ def compose_summary(cfg: RunConfig, man: Maneuver, trace: Trace,
         "deadline_budget_ms": cfg.budget_ms,
         "ecu_step_ms": step,
         "sensor_to_command_ms": bus.sensor_to_command_ms,
+        # real time only, from the ECU's side: the newest sensor frame's kernel receive
+        # stamp to the start of the computation, the computation, its end to the last
+        # frame sent (each as p50/p99/max ms)
+        "ecu_latency_breakdown_ms": ecu.get("latency_breakdown_ms"),
         "command_period_ms": bus.command_period_ms,
         "limit_violations": plant.get("limit_violations", 0),
         "monitor_blocks": ecu.get("monitor_blocks", 0),

@@ -1,0 +1,181 @@
+"""The real-time ECU's intake of a sensor burst, on an injected clock and a scripted bus.
+
+Oracle: the arrival times scripted into the fake bus. A cycle's computation may start
+at the arrival of the burst's last expected frame (no idle wait after a complete burst);
+a missing or late frame falls back to the idle rule (``burst_idle_s`` after the last
+sensor frame), bounded by ``burst_wait_s`` after the release.
+"""
+
+from __future__ import annotations
+
+import can
+import pytest
+
+from dbc.codec import sensor_specs
+from ecu.runner import EcuRunner, SensorBurst
+
+PERIOD_S = 0.010
+SPECS = sensor_specs()
+FAST = [s.frame_id for s in SPECS if s.cycle_time_s == pytest.approx(PERIOD_S)]
+SLOW = [s.frame_id for s in SPECS if s.cycle_time_s == pytest.approx(2 * PERIOD_S)]
+FRAME_GAP_S = 6e-6
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class ScriptedBus:
+    """Frames that arrive at scripted times; ``recv`` advances the fake clock."""
+
+    def __init__(self, clock: FakeClock) -> None:
+        self.clock = clock
+        self.pending: list[tuple[float, can.Message]] = []
+
+    def arrive(self, t: float, frame_id: int) -> None:
+        self.pending.append((t, can.Message(arbitration_id=frame_id, timestamp=t)))
+        self.pending.sort(key=lambda p: p[0])
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        now = self.clock.t
+        if self.pending and self.pending[0][0] <= now + (timeout or 0.0):
+            t, msg = self.pending.pop(0)
+            self.clock.t = max(now, t)
+            return msg
+        self.clock.t = now + (timeout or 0.0)
+        return None
+
+
+class StubCore:
+    def __init__(self) -> None:
+        self.fed: list[int] = []
+
+    def feed(self, msg: can.Message) -> None:
+        self.fed.append(msg.arbitration_id)
+
+
+def burst_ids(k: int) -> list[int]:
+    """The frames of burst k as the plant sends them: every 10 ms message, and each
+    20 ms message in every other burst."""
+    return FAST + (SLOW if k % 2 == 0 else [])
+
+
+def make_runner() -> tuple[EcuRunner, ScriptedBus, FakeClock, StubCore]:
+    clock = FakeClock()
+    bus = ScriptedBus(clock)
+    core = StubCore()
+    runner = EcuRunner(core, bus, period_s=PERIOD_S, clock=clock)  # type: ignore[arg-type]
+    return runner, bus, clock, core
+
+
+def send_burst(bus: ScriptedBus, t: float, ids: list[int], skip: int | None = None,
+               late: dict[int, float] | None = None) -> float:
+    """Script one burst from ``t``; returns the arrival of its last frame."""
+    last = t
+    for i, fid in enumerate(ids):
+        if fid == skip:
+            continue
+        arrival = t + i * FRAME_GAP_S + (late or {}).get(fid, 0.0)
+        bus.arrive(arrival, fid)
+        last = max(last, arrival)
+    return last
+
+
+def drain_at(runner: EcuRunner, clock: FakeClock, t_release: float) -> float:
+    clock.t = t_release
+    runner._drain(t_release)
+    return clock.t
+
+
+def warm(runner: EcuRunner, bus: ScriptedBus, clock: FakeClock, bursts: int = 3) -> int:
+    for k in range(bursts):
+        t = k * PERIOD_S
+        send_burst(bus, t, burst_ids(k))
+        drain_at(runner, clock, t)
+    return bursts
+
+
+def test_sensor_burst_expects_each_message_at_its_own_rate() -> None:
+    burst = SensorBurst({0x1: 0.010, 0x2: 0.020}, PERIOD_S)
+    burst.begin(0.0)
+    assert not burst.received(0x1, 0.0001)  # no history yet: completeness unknown
+    assert not burst.received(0x2, 0.0002)
+    burst.begin(0.010)  # both were seen; the 20 ms message only 10 ms ago
+    assert burst.received(0x1, 0.0101)
+    burst.begin(0.020)  # now the 20 ms message is due too
+    assert not burst.received(0x1, 0.0201)
+    assert burst.received(0x2, 0.0202)
+    burst.begin(0.030)
+    assert not burst.received(0x7, 0.0301)  # not a sensor message of this table
+    assert burst.received(0x1, 0.0302)
+
+
+def test_complete_burst_starts_the_cycle_at_its_last_frame() -> None:
+    runner, bus, clock, core = make_runner()
+    k = warm(runner, bus, clock)
+    for j in (k, k + 1):  # with and without the 20 ms messages
+        t = j * PERIOD_S
+        last = send_burst(bus, t, burst_ids(j))
+        assert drain_at(runner, clock, t) == pytest.approx(last, abs=1e-12)
+        assert runner._burst_complete
+    assert core.fed[-len(burst_ids(k + 1)):] == burst_ids(k + 1)
+
+
+def test_missing_frame_falls_back_to_the_idle_rule() -> None:
+    runner, bus, clock, _ = make_runner()
+    k = warm(runner, bus, clock)
+    t = k * PERIOD_S
+    ids = burst_ids(k)
+    last = send_burst(bus, t, ids, skip=ids[3])
+    assert drain_at(runner, clock, t) == pytest.approx(last + runner.burst_idle_s, abs=1e-12)
+    assert not runner._burst_complete
+
+
+def test_frame_delayed_within_the_idle_time_is_waited_for() -> None:
+    runner, bus, clock, core = make_runner()
+    k = warm(runner, bus, clock)
+    t = k * PERIOD_S
+    ids = burst_ids(k)
+    delay = 0.5 * runner.burst_idle_s
+    last = send_burst(bus, t, ids, late={ids[-1]: delay})
+    assert drain_at(runner, clock, t) == pytest.approx(last, abs=1e-12)
+    assert runner._burst_complete and core.fed[-1] == ids[-1]
+
+
+def test_frame_delayed_past_the_idle_time_waits_for_the_next_cycle() -> None:
+    runner, bus, clock, core = make_runner()
+    k = warm(runner, bus, clock)
+    t = k * PERIOD_S
+    ids = burst_ids(k)
+    delay = 5 * runner.burst_idle_s
+    send_burst(bus, t, ids, late={ids[-1]: delay})
+    end = drain_at(runner, clock, t)
+    previous = t + (len(ids) - 2) * FRAME_GAP_S
+    assert end == pytest.approx(previous + runner.burst_idle_s, abs=1e-12)
+    assert ids[-1] not in core.fed[-(len(ids) - 1):]
+    # the next release takes it first, with the next burst
+    t_next = t + PERIOD_S
+    send_burst(bus, t_next, burst_ids(k + 1))
+    drain_at(runner, clock, t_next)
+    assert core.fed[-len(burst_ids(k + 1)) - 1] == ids[-1]
+
+
+def test_silent_plant_is_waited_for_no_longer_than_the_burst_wait() -> None:
+    runner, bus, clock, _ = make_runner()
+    k = warm(runner, bus, clock)
+    t = k * PERIOD_S
+    assert drain_at(runner, clock, t) == pytest.approx(t + runner.burst_wait_s, abs=1e-12)
+
+
+def test_release_before_the_burst_takes_its_frames_as_they_come() -> None:
+    """With the release phased at the burst's start, a burst that comes a little late
+    is waited for and taken frame by frame, ending at its last frame."""
+    runner, bus, clock, _ = make_runner()
+    k = warm(runner, bus, clock)
+    t = k * PERIOD_S
+    last = send_burst(bus, t + 0.0003, burst_ids(k))
+    assert drain_at(runner, clock, t) == pytest.approx(last, abs=1e-12)
