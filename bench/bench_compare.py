@@ -278,8 +278,22 @@ def realtime_figures(maneuver: str, duration_s: float | None) -> dict:
         args += ["--duration", str(duration_s)]
     timeout = 120 + 3 * (duration_s or 20.0)
     _, s, _ = _sil(args, timeout)
+    parts = s.get("ecu_latency_breakdown_ms") or {}
     return {"step_p99_ms": s["ecu_step_ms"]["p99"], "s2c_p99_ms": s["sensor_to_command_ms"]["p99"],
-            "overruns": s["overruns"], "sim_s": s["duration_s"], "transport": s["transport"]}
+            "s2c_p50_ms": s["sensor_to_command_ms"]["p50"],
+            "overruns": s["overruns"], "missed": s["missed_command_periods"],
+            "sim_s": s["duration_s"], "transport": s["transport"],
+            "breakdown": {k: v.get("p50") for k, v in parts.items()},
+            "breakdown_p99": {k: v.get("p99") for k, v in parts.items()}}
+
+
+def _breakdown_note(rt: dict) -> str:
+    """The ECU's side of the sensor-to-command path, p50 (p99) per part."""
+    names = {"sensor_rx_to_compute": "rx->compute", "compute": "compute",
+             "compute_to_sent": "compute->sent"}
+    parts = [f"{names.get(k, k)} {v:.3f} ({rt['breakdown_p99'].get(k) or math.nan:.3f})"
+             for k, v in rt["breakdown"].items() if v is not None]
+    return "ECU side p50 (p99) ms: " + ", ".join(parts) if parts else ""
 
 
 def study_s(quick: bool) -> float:
@@ -310,6 +324,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="short pass: fewer repeats, a 2 s real-time circle, no study")
     ap.add_argument("--soak", action="store_true",
                     help="add the 10 min real-time soak (sil run circle --duration 600)")
+    ap.add_argument("--soak-s", type=float, default=600.0, metavar="S",
+                    help="length of the soak in simulated (= real) seconds (default 600; a "
+                         "shorter one only checks that it works)")
     ap.add_argument("--study", choices=["full", "quick", "none"], default=None,
                     help="which paper study to time (default: full; none with --short)")
     ap.add_argument("--no-record", action="store_true", help="do not append to bench/results.md")
@@ -378,20 +395,29 @@ def main(argv: list[str] | None = None) -> int:
     rt_man, rt_dur = ("circle", 2.0) if short else ("dlc", None)
     rt, note = _try(realtime_figures, rt_man, rt_dur)
     label = f"real-time {rt_man}{f' {rt_dur:g} s' if rt_dur else ''}"
+    s2c_note = note
     if rt is not None:
         note = f"overruns {rt['overruns']}; {rt['transport']}"
+        s2c_note = f"p50 {rt['s2c_p50_ms']:.3f} ms; goal 1 ms; {_breakdown_note(rt)}"
     absolute(f"{label}: ECU step p99", None if rt is None else rt["step_p99_ms"], "ms", 1.0,
              note)
     absolute(f"{label}: sensor->cmd p99", None if rt is None else rt["s2c_p99_ms"], "ms", 2.0,
-             note)
+             s2c_note)
     if args.soak:
-        soak, note = _try(realtime_figures, "circle", 600.0)
+        soak_label = f"soak circle {args.soak_s:g} s"
+        soak, note = _try(realtime_figures, "circle", args.soak_s)
+        s2c_note = note
         if soak is not None:
-            note = f"overruns {soak['overruns']} (goal 0); {soak['transport']}"
-        absolute("soak circle 600 s: ECU step p99", None if soak is None else soak["step_p99_ms"],
+            note = (f"overruns {soak['overruns']}, missed periods {soak['missed']} (goal 0); "
+                    f"{soak['transport']}")
+            s2c_note = f"p50 {soak['s2c_p50_ms']:.3f} ms; {_breakdown_note(soak)}"
+        absolute(f"{soak_label}: ECU step p99", None if soak is None else soak["step_p99_ms"],
                  "ms", 1.0, note)
-        absolute("soak circle 600 s: sensor->cmd p99",
-                 None if soak is None else soak["s2c_p99_ms"], "ms", 2.0, note)
+        absolute(f"{soak_label}: sensor->cmd p99",
+                 None if soak is None else soak["s2c_p99_ms"], "ms", 2.0, s2c_note)
+        figs.append(Figure(f"{soak_label}: overruns",
+                           None if soak is None else float(soak["overruns"]), "", goal="0",
+                           met=None if soak is None else soak["overruns"] == 0, note=note))
     if study == "none":
         figs.append(Figure("paper study", None, "s", ref, ref_s, goal="<= 300 s (absolute)",
                            note="not run (--short or --study none)"))

@@ -164,14 +164,15 @@ class EcuRunner:
             return True
         return False
 
-    def _drain(self, t_release: float) -> None:
+    def _drain(self, t_release: float) -> bool:
         """Take every queued frame, then the rest of this period's sensor burst.
 
-        The release is phased just after the burst starts; frames of the burst come some
+        The release is phased at the burst's start; frames of the burst come some
         microseconds apart: the burst is complete when every message it should bring has
         come (:class:`SensorBurst`), or else when the bus has been idle for
         ``burst_idle_s`` after a sensor frame. The wait is bounded by ``burst_wait_s``
         after the release: with the plant silent the cycle runs on what it has.
+        Returns whether a sensor frame came.
         """
         self._burst.begin(self.clock())
         self._burst_complete = False
@@ -183,11 +184,12 @@ class EcuRunner:
             left = t_limit - self.clock()
             timeout = min(self.burst_idle_s, left) if got else left
             if timeout <= 0.0:
-                return
+                return got
             msg = self.bus.recv(timeout=timeout)
             if msg is None:
-                return
+                return got
             got |= self._feed(msg)
+        return got
 
     def _align(self, timeout_s: float, bursts: int = 5) -> float:
         """Phase the schedule on the plant's sensor bursts.
@@ -235,9 +237,10 @@ class EcuRunner:
             stats.wake_lateness_ms.append(release.lateness_s * 1e3)
             if release.lateness_s > self.budget_s:
                 stats.late_wakeups += 1
-            self._drain(release.t_release_s)
+            fresh = self._drain(release.t_release_s)
             t_compute = self.clock()
-            stats.complete_bursts += self._burst_complete
+            burst_complete = self._burst_complete
+            stats.complete_bursts += burst_complete
             rx_to_compute_s = time.time() - self._last_sensor_stamp
             injected_s = 0.0
             if self.delay_hook is not None:
@@ -263,12 +266,15 @@ class EcuRunner:
                 self._last_command_sent = t_sent
                 stats.sensor_to_command_ms.append((t_sent - self._last_sensor_rx) * 1e3)
                 stats.compute_to_sent_ms.append((t_sent - t_computed) * 1e3)
-                # bus stamps in Unix time (SocketCAN, udp_multicast, virtual); a bus
+                # only cycles that got sensor frames (else it is their age, no latency);
+                # bus stamps in Unix time (SocketCAN, udp_multicast, virtual): a bus
                 # with another clock gives no plausible figure and is left out
-                if 0.0 <= rx_to_compute_s < 1.0:
+                if fresh and 0.0 <= rx_to_compute_s < 1.0:
                     stats.rx_to_compute_ms.append(rx_to_compute_s * 1e3)
             if self._rows_file is not None:
                 row = cycle_row(result, release.t_release_s, t_sent, overran)
+                row["rx_to_compute_ms"] = rx_to_compute_s * 1e3
+                row["complete_burst"] = burst_complete
                 if injected_s > 0.0:  # a test's fault: its cycle is found by this mark
                     row["injected_delay_ms"] = injected_s * 1e3
                     row["injected_at_s"] = release.t_release_s - t0  # the hook's own time
