@@ -1,7 +1,5 @@
 """``python -m sil``: same as the ``sil`` command."""
 
-import sys
+from sil.cli import entry
 
-from sil.cli import main
-
-sys.exit(main())
+entry()

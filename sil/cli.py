@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import math
+import os
 import sys
+import threading
 from pathlib import Path
 
 from dbc.validate import (
@@ -274,6 +277,33 @@ def main(argv: list[str] | None = None) -> int:
     handlers = {"run": _cmd_run, "busload": _cmd_busload, "study": _cmd_study,
                 "sweep": _cmd_sweep, "envelope": _cmd_envelope, "fit-tire": _cmd_fit_tire}
     return handlers[args.command](args)
+
+
+def entry() -> None:
+    """The ``sil`` command (console script, ``python -m sil``): :func:`main`, then, after
+    ``sil run``, an exit that skips the interpreter's teardown.
+
+    Tearing down the modules and some 10^5 objects of a run takes 0.1-0.3 s after
+    everything is written; the exit does what matters of a normal one first (flush the
+    standard streams, run the atexit handlers) and only when no other thread is left.
+    Any other command, an exception or a live thread exits normally.
+    """
+    argv = sys.argv[1:]
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    command = next((a for a in argv if not a.startswith("-")), None)
+    others = [t for t in threading.enumerate()
+              if t is not threading.main_thread() and not t.daemon and t.is_alive()]
+    if command != "run" or others or not (code is None or isinstance(code, int)):
+        sys.exit(code)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code or 0)
 
 
 if __name__ == "__main__":

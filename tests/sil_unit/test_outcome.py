@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -121,6 +123,28 @@ def test_a_refused_rerun_keeps_the_earlier_summary_and_its_stamps_say_so(tmp_pat
     assert cli.main([*argv, "--force"]) == 0
     forced = json.loads((tmp_path / "summary.json").read_text())
     assert forced["started_unix_s"] >= refused_at
+
+
+@pytest.mark.slow
+def test_the_command_exits_with_everything_written(tmp_path: Path) -> None:
+    """``python -m sil run`` (the console script's entry) skips the interpreter teardown:
+    its exit code, printed summary, records and plots are all there, and bad input is
+    still one line and exit 2."""
+    out = tmp_path / "run"
+    res = subprocess.run([sys.executable, "-m", "sil", "run", "step-yaw", "--mode", "lockstep",
+                          "--duration", "1.5", "--out", str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert f"written to {out}" in res.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["exit_code"] == 0
+    assert len((out / "trace.csv").read_text().splitlines()) == summary["cycles"] + 2
+    for name in ("path.png", "yaw_rate.png", "friction_plane.png", "commands.png"):
+        assert (out / name).stat().st_size > 0, name
+    bad = subprocess.run([sys.executable, "-m", "sil", "run", "dlc", "--speed", "500"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.startswith("sil: error: ")
+    assert bad.stderr.strip().count("\n") == 0
 
 
 def test_truncated_last_jsonl_line_is_left_out(tmp_path: Path) -> None:
