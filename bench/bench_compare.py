@@ -20,6 +20,10 @@ Usage:
     .venv/bin/python bench/bench_compare.py --short    # a quick pass (CI runs it once)
     .venv/bin/python bench/bench_compare.py --soak     # adds the 10 min real-time soak
                                                        # (sil run circle --duration 600)
+    .venv/bin/python bench/bench_compare.py --short --soak --soak-s 60   # check the soak
+
+The real-time figures come with the ECU's side of the sensor-to-command path (its record:
+newest sensor frame received -> computation starts, the computation, -> last frame sent).
 """
 
 from __future__ import annotations

@@ -36,5 +36,9 @@ def test_bench_compare_short_prints_every_figure(tmp_path: Path) -> None:
         assert line is not None, f"{name!r} missing:\n{out}"
         assert "n/a" not in line and "failed" not in line, line
         assert re.search(r"\d", line.split(name, 1)[1]), line
+    # the sensor-to-command figure carries the ECU's side of the path, part by part
+    s2c = next(ln for ln in out.splitlines() if "sensor->cmd p99" in ln)
+    for part in ("rx->compute", "compute", "compute->sent"):
+        assert re.search(re.escape(part) + r" \d+\.\d+ \(\d+\.\d+\)", s2c), s2c
     # the study is not run in the short mode, and says so
     assert re.search(r"paper study .*not run", out), out
