@@ -109,6 +109,7 @@ class EcuRunner:
         delay_hook: DelayHook | None = None,
         rows_path: Path | None = None,
         clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         self.core = core
         self.bus = bus
@@ -121,6 +122,7 @@ class EcuRunner:
         # Rows are streamed (flushed each 50 cycles) so a killed process still leaves its record.
         self._rows_file = open(rows_path, "w") if rows_path is not None else None  # noqa: SIM115
         self.clock = clock
+        self.sleep = sleep
         self.stats = RunnerStats()
         self._stop = False
         self._last_sensor_rx = float("nan")
@@ -148,7 +150,7 @@ class EcuRunner:
             earliest = self._last_command_sent + self.core.monitor.min_interval_s
             if now < earliest <= deadline_s:
                 self.stats.paced_cycles += 1
-                time.sleep(earliest - now)
+                self.sleep(earliest - now)
                 now = self.clock()
             elif earliest > deadline_s:
                 return max(now, earliest)
@@ -163,6 +165,14 @@ class EcuRunner:
             self._burst_complete = self._burst.received(msg.arbitration_id, now)
             return True
         return False
+
+    def _take_queued(self) -> None:
+        """Feed every frame already queued, in the slack after a cycle's send: on a bus
+        that hands a sender its own frames back (udp_multicast does), the echoes of the
+        frames just sent, which the next release would otherwise take in front of its
+        sensor burst (five frames, about 0.1 ms)."""
+        while (msg := self.bus.recv(timeout=0.0)) is not None:
+            self._feed(msg)
 
     def _drain(self, t_release: float) -> bool:
         """Take every queued frame, then the rest of this period's sensor burst.
@@ -209,9 +219,7 @@ class EcuRunner:
             if msg is None:
                 continue
             now = self.clock()
-            self.core.feed(msg)
-            if msg.arbitration_id in self._sensor_ids:
-                self._last_sensor_rx = now
+            if self._feed(msg):  # (the burst tracker learns the messages' rates here)
                 if now - last_rx > 0.5 * self.period_s:  # first frame of a new burst
                     phases.append(now)
                 last_rx = now
@@ -227,7 +235,8 @@ class EcuRunner:
     def run(self, duration_s: float | None = None, align_timeout_s: float = 10.0) -> RunnerStats:
         """Run until ``duration_s`` has passed since the first release, or stop()."""
         t0 = self._align(align_timeout_s)
-        sched = PeriodicSchedule(self.period_s, self.budget_s, t0_s=t0, clock=self.clock)
+        sched = PeriodicSchedule(self.period_s, self.budget_s, t0_s=t0, clock=self.clock,
+                                 sleep=self.sleep)
         overran = False
         stats = self.stats
         while not self._stop:
@@ -246,7 +255,7 @@ class EcuRunner:
             if self.delay_hook is not None:
                 injected_s = self.delay_hook(release.index, release.t_release_s - t0)
                 if injected_s > 0.0:
-                    time.sleep(injected_s)
+                    self.sleep(injected_s)
             result = self.core.cycle(now=t_compute, overrun_last_cycle=overran)
             t_computed = self.clock()
             stats.cycles += 1
@@ -281,6 +290,7 @@ class EcuRunner:
                 self._rows_file.write(json.dumps(row) + "\n")
                 if stats.cycles % 50 == 0:
                     self._rows_file.flush()
+            self._take_queued()
             collect_if_idle(release.deadline_s - self.clock())
         stats.missed_command_periods += sched.missed_slots
         return stats

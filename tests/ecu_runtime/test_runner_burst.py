@@ -8,9 +8,12 @@ sensor frame), bounded by ``burst_wait_s`` after the release.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import can
 import pytest
 
+import dbc
 from dbc.codec import sensor_specs
 from ecu.runner import EcuRunner, SensorBurst
 
@@ -19,6 +22,7 @@ SPECS = sensor_specs()
 FAST = [s.frame_id for s in SPECS if s.cycle_time_s == pytest.approx(PERIOD_S)]
 SLOW = [s.frame_id for s in SPECS if s.cycle_time_s == pytest.approx(2 * PERIOD_S)]
 FRAME_GAP_S = 6e-6
+COMMANDS = sorted(dbc.COMMAND_FRAME_IDS)
 
 
 class FakeClock:
@@ -30,11 +34,17 @@ class FakeClock:
 
 
 class ScriptedBus:
-    """Frames that arrive at scripted times; ``recv`` advances the fake clock."""
+    """Frames that arrive at scripted times; ``recv`` advances the fake clock. With
+    ``echo``, a sent frame comes back to the sender at once (as udp_multicast does)."""
 
-    def __init__(self, clock: FakeClock) -> None:
+    def __init__(self, clock: FakeClock, echo: bool = False) -> None:
         self.clock = clock
+        self.echo = echo
         self.pending: list[tuple[float, can.Message]] = []
+
+    def send(self, msg: can.Message) -> None:
+        if self.echo:
+            self.arrive(self.clock.t, msg.arbitration_id)
 
     def arrive(self, t: float, frame_id: int) -> None:
         self.pending.append((t, can.Message(arbitration_id=frame_id, timestamp=t)))
@@ -51,11 +61,27 @@ class ScriptedBus:
 
 
 class StubCore:
-    def __init__(self) -> None:
+    """What the runner uses of an EcuCore: feed, and cycles that send command frames."""
+
+    def __init__(self, clock: FakeClock | None = None) -> None:
+        self.clock = clock
         self.fed: list[int] = []
+        self.fed_at: list[tuple[float, int]] = []
+        self.monitor = SimpleNamespace(min_interval_s=0.005)
 
     def feed(self, msg: can.Message) -> None:
         self.fed.append(msg.arbitration_id)
+        if self.clock is not None:
+            self.fed_at.append((self.clock.t, msg.arbitration_id))
+
+    def cycle(self, now: float, overrun_last_cycle: bool) -> SimpleNamespace:
+        return SimpleNamespace(step_us=0.0, command_frames=COMMANDS)
+
+    def release(self, result: SimpleNamespace, now: float) -> list[can.Message]:
+        return [can.Message(arbitration_id=fid) for fid in result.command_frames]
+
+    def discard(self, result: SimpleNamespace) -> list[can.Message]:
+        return []
 
 
 def burst_ids(k: int) -> list[int]:
@@ -179,3 +205,24 @@ def test_release_before_the_burst_takes_its_frames_as_they_come() -> None:
     t = k * PERIOD_S
     last = send_burst(bus, t + 0.0003, burst_ids(k))
     assert drain_at(runner, clock, t) == pytest.approx(last, abs=1e-12)
+
+
+def test_echoes_of_sent_frames_are_taken_before_the_next_release() -> None:
+    """On a bus that hands the sender its own frames back, the echoes of a cycle's
+    commands are fed in that cycle's slack: each release finds only its sensor burst."""
+    clock = FakeClock()
+    bus = ScriptedBus(clock, echo=True)
+    core = StubCore(clock)
+    runner = EcuRunner(core, bus, period_s=PERIOD_S, clock=clock,  # type: ignore[arg-type]
+                       sleep=lambda dt: setattr(clock, "t", clock.t + dt))
+    for k in range(20):
+        send_burst(bus, k * PERIOD_S, burst_ids(k))
+    stats = runner.run(duration_s=0.075)
+    assert stats.cycles == 8 and stats.overruns == 0 and stats.complete_bursts == 8
+    releases = sorted({round(t / PERIOD_S) * PERIOD_S for t, fid in core.fed_at
+                       if fid in dbc.SENSOR_FRAME_IDS and t >= 0.05})
+    echoes = [t for t, fid in core.fed_at if fid in dbc.COMMAND_FRAME_IDS]
+    assert len(echoes) == 8 * len(COMMANDS)
+    for t_release in releases:
+        first = next(fid for t, fid in core.fed_at if t >= t_release)
+        assert first in dbc.SENSOR_FRAME_IDS, (t_release, hex(first))
