@@ -82,6 +82,9 @@ class BusCheck:
     window_violations: int = 0
     command_period_ms: dict = field(default_factory=dict)
     sensor_to_command_ms: dict = field(default_factory=dict)
+    # command cycles with no sensor frame since the previous one (the plant silent: after
+    # it stopped, a sensor loss): no response to new data, so no sensor-to-command latency
+    command_cycles_without_new_sensors: int = 0
     sensor_frames: int = 0
     status_frames: int = 0
     cycles_not_delimited: int = 0
@@ -127,6 +130,7 @@ class BusCheck:
             "window_violations": self.window_violations,
             "command_period_ms": self.command_period_ms,
             "sensor_to_command_ms": self.sensor_to_command_ms,
+            "command_cycles_without_new_sensors": self.command_cycles_without_new_sensors,
             "command_chatter": self.command_chatter,
         }
 
@@ -142,6 +146,7 @@ def check_frames(
     times: dict[int, list[float]] = defaultdict(list)
     in_cycle: set[int] = set()
     last_sensor_t: float | None = None
+    new_sensors = False
     latencies: list[float] = []
     last_cycle: int | None = None
     pending = 0  # doubles in the current stretch, judged when its closing status frame comes
@@ -150,6 +155,7 @@ def check_frames(
         fid = msg.arbitration_id
         if fid in dbc.SENSOR_FRAME_IDS:
             last_sensor_t = msg.timestamp
+            new_sensors = True
             result.sensor_frames += 1
             continue
         if fid in status_ids:
@@ -178,7 +184,13 @@ def check_frames(
         if fid in in_cycle:
             pending += 1
         elif not in_cycle and last_sensor_t is not None:
-            latencies.append((msg.timestamp - last_sensor_t) * 1e3)
+            # the first command frame of a cycle: its latency from the newest sensor
+            # frame, if one came since the previous cycle's commands
+            if new_sensors:
+                latencies.append((msg.timestamp - last_sensor_t) * 1e3)
+            else:
+                result.command_cycles_without_new_sensors += 1
+            new_sensors = False
         in_cycle.add(fid)
         times[fid].append(msg.timestamp)
         raw = dbc.command_raw(msg)

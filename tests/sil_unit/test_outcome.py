@@ -18,7 +18,7 @@ import can
 import pytest
 
 import dbc
-from dbc.types import Commands, EcuStatus
+from dbc.types import Commands, EcuStatus, Sensors
 from sil import cli
 from sil.rig import buscheck, outcome, validate
 from sil.rig.config import RunConfig
@@ -183,6 +183,30 @@ def test_lost_status_frames_never_show_as_double_frames() -> None:
     assert check.status == "ok"
     # the same log with a real double frame is still caught
     assert buscheck.check_frames(_cycles(20, double_at=3)).double_frames_in_cycle == 4
+
+
+def test_sensor_to_command_counts_only_responses_to_new_sensor_frames() -> None:
+    """Latency is measured from the newest sensor frame to a cycle's first command frame,
+    for cycles with a sensor frame since the previous commands; the cycles after the
+    plant fell silent (it stops first at the end of a run) are counted apart."""
+    enc = dbc.SensorEncoder()
+    frames: list[can.Message] = []
+    for k, cycle in enumerate(_chunks(_cycles(10), 5)):
+        t = k * 0.01
+        if k < 7:  # the plant publishes 0.8 ms before the commands; silent from cycle 7
+            for m in enc.encode(Sensors()):
+                m.timestamp = t - 0.0008
+                frames.append(m)
+        frames.extend(cycle)
+    check = buscheck.check_frames(frames)
+    assert check.sensor_to_command_ms["max"] == pytest.approx(0.8)
+    assert check.sensor_to_command_ms["p50"] == pytest.approx(0.8)
+    assert check.command_cycles_without_new_sensors == 3
+    assert check.as_dict()["command_cycles_without_new_sensors"] == 3
+
+
+def _chunks(frames: list[can.Message], n: int) -> list[list[can.Message]]:
+    return [frames[i:i + n] for i in range(0, len(frames), n)]
 
 
 def test_frames_lost_in_log_make_the_check_incomplete(tmp_path: Path) -> None:
