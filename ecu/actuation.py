@@ -108,6 +108,7 @@ class Actuation:
         self.lim_rate_steer = cal.steer_rate_rad_per_period
         self.lim_rate_torque = cal.torque_rate_nm_per_period
         self.observer_gain = cal.actuator_observer_gain
+        self.input_taps = max(1, int(cal.compensation_steer_taps))
         self.inverse_util_max = cal.inverse_util_max
         self.iw_over_r = cal.wheel_inertia_kgm2 / cal.wheel_radius_m
         self.reset()
@@ -117,6 +118,22 @@ class Actuation:
         self._est_steer: list[float] | None = None
         self._est_torque: list[float] | None = None
         self._regen = [math.inf] * 4
+        self._hist_steer: list[list[float]] = []
+
+    def _averaged(self, hist: list[list[float]], target: list[float]) -> list[float]:
+        """Mean of the last ``compensation_steer_taps`` targets (this period's included).
+
+        Eq. (24) is a lead filter: it multiplies what alternates from one period to the next
+        in its input by 2 g - 1 (20 for the 100 ms steering lag). The moving average over
+        two periods has a zero at that (Nyquist) frequency and half a period of delay.
+        """
+        if self.input_taps <= 1:
+            return target
+        hist.append(target)
+        if len(hist) > self.input_taps:
+            del hist[0]
+        n = len(hist)
+        return [sum(h[i] for h in hist) / n for i in range(4)]
 
     def wheel_torque(self, fx: np.ndarray, accel_x_mps2: float) -> list[float]:
         """Eq. (4): the torque that gives fx at the road while the wheel spins up with the car."""
@@ -232,6 +249,8 @@ class Actuation:
         self._est_torque, self._est_steer = t_o, s_o
         rt, rs = self.act_rate_torque, self.act_rate_steer
         lt, ls = self.lim_rate_torque, self.lim_rate_steer
+        if self.gain_steer > 1.0:  # only a lead filter needs its input's alternation removed
+            steer_act_rad = self._averaged(self._hist_steer, [float(v) for v in steer_act_rad])
         tq = [0.0] * 4
         st = [0.0] * 4
         for i in range(4):

@@ -206,3 +206,70 @@ def test_observer_follows_the_declared_actuator_without_measurement() -> None:
     assert x == pytest.approx(0.01, rel=1e-4)
     d = np.diff(cmds)
     assert np.all(d[1:] * d[:-1] >= -1e-18)
+
+
+def _steer_run(cal: Calibration, targets: list[float], noise: np.ndarray | None = None
+               ) -> list[float]:
+    """Front-left steer commands for a target sequence, the plant being the declared
+    first-order lag simulated in closed form and measured with additive ``noise``."""
+    act = Actuation(cal)
+    e = math.exp(-cal.period_s / cal.tau_steer_s)
+    x = 0.0
+    out = []
+    for k, tgt in enumerate(targets):
+        meas = x + (0.0 if noise is None else float(noise[k]))
+        _, stc = act.commands([0.0] * 4, [tgt] * 4, np.zeros(4), np.full(4, meas),
+                              np.full(4, 60.0))
+        act.commit(np.zeros(4), stc)
+        out.append(float(stc[0]))
+        x = e * x + (1 - e) * float(stc[0])
+    return out
+
+
+def test_steer_taps_cancel_the_period_two_content_of_the_target() -> None:
+    """Oracle: eq. (24) on an exact actuator model gives u_k = g t_k - (g - 1) t_{k-1}, so a
+    target alternating by +-e around c alternates the command by (2 g - 1) e; the mean of
+    two successive targets is c for every k, so with two taps the command settles without
+    a reversal."""
+    base = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=0.0)
+    g = compensation_gain(base.tau_steer_s, base.period_s)
+    e, c = 1e-4, 0.01
+    tgt = [c] * 5 + [c + e * (-1) ** k for k in range(60)]
+    one = np.array(_steer_run(replace(base, compensation_steer_taps=1), tgt))
+    assert np.ptp(one[-10:]) / 2 == pytest.approx((2 * g - 1) * e, rel=1e-6)
+    two = np.array(_steer_run(replace(base, compensation_steer_taps=2), tgt))
+    assert np.ptp(two[-40:]) < 1e-12
+
+
+def test_steer_taps_delay_a_ramp_by_half_a_period() -> None:
+    """Oracle: the two-tap mean of a ramp r k is r (k - 1/2); eq. (24) on the exact model
+    then puts the actuator on that delayed ramp one period later."""
+    cal = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=0.0,
+                  compensation_steer_taps=2)
+    act = Actuation(cal)
+    e = math.exp(-cal.period_s / cal.tau_steer_s)
+    rate, x = 1e-3, 0.0
+    for k in range(30):
+        _, stc = act.commands([0.0] * 4, [rate * k] * 4, np.zeros(4), np.full(4, x),
+                              np.full(4, 60.0))
+        act.commit(np.zeros(4), stc)
+        x = e * x + (1 - e) * float(stc[0])
+    assert x == pytest.approx(rate * (29 - 0.5), rel=1e-9)
+
+
+def test_measurement_noise_reaches_the_command_through_the_observer_gain() -> None:
+    """Oracle: with a constant target the exact model predicts the target every period, so
+    the estimate is target + k (d + n) and the command target - (g - 1) k (d + n), d the
+    actuator's answer to that command, d' = a (1 - k) d - a k n (a = exp(-dT/tau)): the
+    command's standard deviation is (g - 1) k sigma sqrt(1 + a^2 k^2 / (1 - a^2 (1 - k)^2)),
+    0.48 sigma for k = 0.05, 5.3 sigma for 0.5."""
+    rng = np.random.default_rng(1)
+    sigma = 1e-4
+    noise = rng.normal(0.0, sigma, 4000)
+    for k in (0.05, 0.5):
+        cal = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=k)
+        g = compensation_gain(cal.tau_steer_s, cal.period_s)
+        a = math.exp(-cal.period_s / cal.tau_steer_s)
+        expect = (g - 1) * k * sigma * math.sqrt(1 + (a * k) ** 2 / (1 - (a * (1 - k)) ** 2))
+        u = np.array(_steer_run(cal, [0.0] * 4000, noise))
+        assert np.std(u[100:]) == pytest.approx(expect, rel=0.05)
