@@ -109,8 +109,16 @@ class Actuation:
         self.lim_rate_torque = cal.torque_rate_nm_per_period
         self.observer_gain = cal.actuator_observer_gain
         self.input_taps = max(1, int(cal.compensation_steer_taps))
+        self.torque_taps = max(1, int(cal.compensation_torque_taps))
         self.inverse_util_max = cal.inverse_util_max
         self.iw_over_r = cal.wheel_inertia_kgm2 / cal.wheel_radius_m
+        # slip limiter: the slip ratios where the ECU's own (fitted brush) tire model is in
+        # full sliding in pure slip, Cs |sigma_x| = 3 mu, sigma_x = kappa / (1 + kappa):
+        # beyond them the model promises no more force, the real tire gives less
+        sig = 3.0 * cal.mu_nominal / cal.cs_per_fz
+        self.kappa_drive_max = sig / (1.0 - sig) if sig < 1.0 else math.inf
+        self.kappa_brake_min = -sig / (1.0 + sig)
+        self.slip_gain = cal.slip_control_gain_nm_s
         self.reset()
 
     def reset(self) -> None:
@@ -118,19 +126,22 @@ class Actuation:
         self._est_steer: list[float] | None = None
         self._est_torque: list[float] | None = None
         self._regen = [math.inf] * 4
+        self._wheel_vx: list[float] | None = None
         self._hist_steer: list[list[float]] = []
+        self._hist_torque: list[list[float]] = []
 
-    def _averaged(self, hist: list[list[float]], target: list[float]) -> list[float]:
+    def _averaged(self, hist: list[list[float]], target: list[float], taps: int
+                  ) -> list[float]:
         """Mean of the last ``compensation_steer_taps`` targets (this period's included).
 
         Eq. (24) is a lead filter: it multiplies what alternates from one period to the next
         in its input by 2 g - 1 (20 for the 100 ms steering lag). The moving average over
         two periods has a zero at that (Nyquist) frequency and half a period of delay.
         """
-        if self.input_taps <= 1:
+        if taps <= 1:
             return target
         hist.append(target)
-        if len(hist) > self.input_taps:
+        if len(hist) > taps:
             del hist[0]
         n = len(hist)
         return [sum(h[i] for h in hist) / n for i in range(4)]
@@ -181,11 +192,43 @@ class Actuation:
         """
         geo = self.geometric_angles(vx, vy, yaw_rate)
         road = [geo[i] - float(alpha[i]) for i in range(4)]
+        # speed of each wheel centre along the wheel's heading (for the slip limiter)
+        self._wheel_vx = [
+            math.hypot(vx - self.y[i] * yaw_rate, vy + self.x[i] * yaw_rate)
+            * math.cos(float(alpha[i])) for i in range(4)
+        ]
         if self.steering == "ff":
             act = [road[i] - self.bump[i] * float(travel_m[i]) for i in range(4)]
         else:
             act = list(road)
         return road, act
+
+    def limit_slip(self, torque_nm: list[float], wheel_speed_rad_s: np.ndarray) -> list[float]:
+        """Wheel-slip limiter on the eq. (4) torques: proportional, continuous, no window.
+
+        A wheel whose slip ratio is past the tire model's full-sliding slip (spinning under
+        drive, locking under braking) has its torque cut by ``slip_control_gain_nm_s`` x
+        the wheel-speed excess, so it returns to the useful slip range over a few periods
+        (gain I_w / (3 dT): three periods for the wheel's own dynamics). Zero correction
+        inside the range, and continuous at its edges: no on/off intervention to cycle.
+        """
+        vxw = self._wheel_vx
+        if vxw is None or self.slip_gain <= 0.0:
+            return torque_nm
+        r = self.cal.wheel_radius_m
+        out = list(torque_nm)
+        for i in range(4):
+            v = vxw[i]
+            if v < V_MIN_MPS:
+                continue
+            w = float(wheel_speed_rad_s[i])
+            w_hi = v * (1.0 + self.kappa_drive_max) / r
+            w_lo = v * (1.0 + self.kappa_brake_min) / r
+            if w > w_hi and out[i] > 0.0:
+                out[i] = max(0.0, out[i] - self.slip_gain * (w - w_hi))
+            elif w < w_lo and out[i] < 0.0:
+                out[i] = min(0.0, out[i] + self.slip_gain * (w_lo - w))
+        return out
 
     def regen_capacity_nm(self, wheel_speed_rad_s: float) -> float:
         """Motor braking capacity R at this wheel speed (fades out at standstill)."""
@@ -218,11 +261,27 @@ class Actuation:
         nxt = s_cmd + (s_o - s_cmd) * self.lag_steer
         return s_o + _clip(nxt - s_o, -self.act_rate_steer, self.act_rate_steer)
 
-    def _observe(self, est: list[float] | None, meas: np.ndarray) -> list[float]:
+    def window_steer_rad(self, steer_meas_rad: np.ndarray, last_cmd: Commands | None
+                         ) -> np.ndarray:
+        """The actuator angle the allocation's steering window (eqs. 32-34) is built on.
+
+        The window says which road-wheel angles the next period can reach. Compensating a
+        declared lag, that is where the actuator model is (the noise-free prediction that
+        eq. 24 itself works from); without compensation the command goes to the actuator
+        as it is and the limiter passes only its window around the last command, so the
+        window is centred there (a lagging actuator's measured angle trails it by up to the
+        lag times the steering rate, and a window on it offers angles the limiter refuses).
+        """
+        if self.compensate_dynamics and self._est_steer is not None:
+            return np.array(self._est_steer)
+        if not self.compensate_dynamics and last_cmd is not None and self.lag_steer > 0.0:
+            return np.array(last_cmd.steer_rad, dtype=float)
+        return np.asarray(steer_meas_rad, dtype=float)
+
+    def _observe(self, est: list[float] | None, meas: np.ndarray, k: float) -> list[float]:
         """Actuator state estimate: the model's prediction pulled towards the measurement."""
         if est is None:
             return [float(v) for v in meas]
-        k = self.observer_gain
         return [est[i] + k * (float(meas[i]) - est[i]) for i in range(4)]
 
     def commands(
@@ -241,16 +300,22 @@ class Actuation:
         ``last_cmd`` (the limiter's current output), the command to the limiter's window
         around it.
         """
+        if wheel_speed_rad_s is not None:
+            torque_nm = self.limit_slip(list(torque_nm), wheel_speed_rad_s)
         if not self.compensate_dynamics:
             return np.array(torque_nm), np.array(steer_act_rad)
         ws = wheel_speed_rad_s if wheel_speed_rad_s is not None else np.full(4, 1e6)
-        t_o = self._observe(self._est_torque, torque_meas_nm)
-        s_o = self._observe(self._est_steer, steer_meas_rad)
+        t_o = self._observe(self._est_torque, torque_meas_nm, self.observer_gain)
+        s_o = self._observe(self._est_steer, steer_meas_rad, self.observer_gain)
         self._est_torque, self._est_steer = t_o, s_o
         rt, rs = self.act_rate_torque, self.act_rate_steer
         lt, ls = self.lim_rate_torque, self.lim_rate_steer
         if self.gain_steer > 1.0:  # only a lead filter needs its input's alternation removed
-            steer_act_rad = self._averaged(self._hist_steer, [float(v) for v in steer_act_rad])
+            steer_act_rad = self._averaged(self._hist_steer, [float(v) for v in steer_act_rad],
+                                           self.input_taps)
+        if self.gain_drive > 1.0 or self.gain_brake > 1.0:
+            torque_nm = self._averaged(self._hist_torque, [float(v) for v in torque_nm],
+                                       self.torque_taps)
         tq = [0.0] * 4
         st = [0.0] * 4
         for i in range(4):

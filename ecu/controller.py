@@ -274,7 +274,10 @@ class Controller:
             steer_now = s.steer_rad.copy()
         ci = self._ci
         ci.torque_nm = s.torque_nm
-        ci.steer_rad = steer_now
+        # the steering window's actuator angle (ecu.actuation.Actuation.window_steer_rad),
+        # in road-wheel terms like steer_now
+        ci.steer_rad = steer_now + (
+            self.actuation.window_steer_rad(s.steer_rad, self.limiter.output) - s.steer_rad)
         ci.wheel_speed_rad_s = s.wheel_speed_rad_s
         ci.vx_mps, ci.vy_mps, ci.yaw_rate_rad_s = s.vx_mps, s.vy_mps, s.yaw_rate_rad_s
         # the tire's longitudinal force now, for the wheel dynamics of the AFV slip window:

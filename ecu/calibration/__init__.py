@@ -115,6 +115,7 @@ class Calibration:
     # steering targets averaged before eq. (24): 1 = none, 2 = mean of this period's and the
     # last (a zero at the Nyquist frequency, half a period of delay; ecu.actuation)
     compensation_steer_taps: int = 1
+    compensation_torque_taps: int = 1
     # highest utilisation |f| / (mu Fz_hat) the inverse tire turns into a slip angle
     inverse_util_max: float = 1.0
     # s, first-order low-pass of the wheel-load estimate (ecu.controller; 0: none)
@@ -141,6 +142,9 @@ class Calibration:
     actuator_torque_rate_nm_s: float = 0.0
     actuator_steer_rate_rad_s: float = 0.0
     actuator_observer_gain: float = 0.2
+    # N m per rad/s of wheel speed beyond the tire model's full-sliding slip (ecu.actuation
+    # limit_slip); 0 = no slip limiter
+    slip_control_gain_nm_s: float = 0.0
     actuator_model: str = "hardware"
 
     def declare_actuators(self, model: str) -> Calibration:
@@ -247,7 +251,7 @@ _POSITIVE = {
     "demand_scale_n", "torque_max_nm", "torque_rate_nm_per_period", "steer_max_rad",
     "steer_rate_rad_per_period", "alloc_moment_scale_m", "alloc_qp_max_iter",
     "alloc_circle_initial_cuts", "alloc_circle_max_cuts", "alloc_afv_kappa_max",
-    "alloc_afv_v_min_mps", "regen_fade_mps", "compensation_steer_taps",
+    "alloc_afv_v_min_mps", "regen_fade_mps", "compensation_steer_taps", "compensation_torque_taps",
 }
 
 

@@ -273,3 +273,88 @@ def test_measurement_noise_reaches_the_command_through_the_observer_gain() -> No
         expect = (g - 1) * k * sigma * math.sqrt(1 + (a * k) ** 2 / (1 - (a * (1 - k)) ** 2))
         u = np.array(_steer_run(cal, [0.0] * 4000, noise))
         assert np.std(u[100:]) == pytest.approx(expect, rel=0.05)
+
+
+def _slip_setup(vx: float = 20.0) -> Actuation:
+    act = Actuation(CAL)
+    act.steer_targets(np.zeros(4), vx, 0.0, 0.0, np.zeros(4))  # straight: wheel vx = vx
+    return act
+
+
+def test_slip_limits_follow_the_tire_models_full_sliding() -> None:
+    """Oracle: the brush model is in full sliding in pure slip where Cs |sigma_x| = 3 mu,
+    sigma_x = kappa / (1 + kappa): kappa = s / (1 - s) driving, -s / (1 + s) braking,
+    s = 3 mu / Cs; the brush force there is mu Fz (and no more beyond)."""
+    from ecu.tire import brush_force
+
+    act = _slip_setup()
+    s = 3 * CAL.mu_nominal / CAL.cs_per_fz
+    assert act.kappa_drive_max == pytest.approx(s / (1 - s))
+    assert act.kappa_brake_min == pytest.approx(-s / (1 + s))
+    for k in (act.kappa_drive_max, act.kappa_brake_min):
+        fx, _ = brush_force(k, 0.0, 3000.0, CAL.mu_nominal, CAL.cs_per_fz, CAL.ca_per_fz)
+        assert abs(fx) == pytest.approx(CAL.mu_nominal * 3000.0, rel=1e-9)
+
+
+def test_slip_limiter_exact_boundary_and_proportional_cut() -> None:
+    """At the slip limit exactly: no correction; beyond it: the torque falls by gain x the
+    wheel-speed excess, never past zero, and only on the side that spins (drive) or locks
+    (brake) the wheel."""
+    act = _slip_setup(20.0)
+    r = CAL.wheel_radius_m
+    w_hi = 20.0 * (1 + act.kappa_drive_max) / r
+    w_lo = 20.0 * (1 + act.kappa_brake_min) / r
+    k = CAL.slip_control_gain_nm_s
+    assert k > 0.0
+    ws = np.array([w_hi, w_hi + 1.0, w_lo - 1.0, w_hi + 1e3])
+    out = act.limit_slip([300.0, 300.0, -300.0, 300.0], ws)
+    assert out[0] == 300.0  # on the limit
+    assert out[1] == pytest.approx(300.0 - k * 1.0)
+    assert out[2] == pytest.approx(-300.0 + k * 1.0)
+    assert out[3] == 0.0  # cut to zero, not reversed
+    # braking a spinning wheel, driving a locking one: untouched
+    assert act.limit_slip([-300.0, 300.0, 0.0, 0.0], np.array([w_hi + 5, w_lo - 5, 0, 0])
+                          )[:2] == [-300.0, 300.0]
+
+
+def test_steering_window_centre_by_compensation() -> None:
+    """Compensating a declared lag: the actuator model's state; not compensating a lagging
+    actuator: the limiter's last command; an actuator without lag: the measurement."""
+    from dbc.types import Commands
+
+    meas = np.full(4, 0.01)
+    last = Commands(torque_nm=np.zeros(4), steer_rad=np.full(4, 0.03))
+    comp = Actuation(CAL.declare_actuators("hardware"), compensate_dynamics=True)
+    assert np.allclose(comp.window_steer_rad(meas, last), meas)  # no model state yet
+    comp.commands([0.0] * 4, [0.02] * 4, np.zeros(4), meas, np.full(4, 60.0), last)
+    comp.commit(np.zeros(4), np.full(4, 0.05))
+    est = comp.window_steer_rad(meas, last)
+    assert np.allclose(est, comp.predict_steer(0.01, 0.05))
+    plain = Actuation(CAL.declare_actuators("hardware"), compensate_dynamics=False)
+    assert np.allclose(plain.window_steer_rad(meas, last), 0.03)
+    ideal = Actuation(CAL.declare_actuators("ideal"), compensate_dynamics=False)
+    assert np.allclose(ideal.window_steer_rad(meas, last), meas)
+
+
+def test_torque_taps_cancel_the_period_two_content() -> None:
+    """Oracle as for the steering: with an exact motor model, a torque target alternating by
+    +-e gives a command alternating by (2 g - 1) e with one tap and a constant one with
+    two."""
+    def run(taps: int) -> np.ndarray:
+        cal = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=0.0,
+                      compensation_torque_taps=taps)
+        act = Actuation(cal)
+        e = math.exp(-cal.period_s / cal.tau_drive_s)
+        x, out = 0.0, []
+        for k in range(60):
+            tgt = 100.0 + (0.0 if k < 5 else 2.0 * (-1) ** k)
+            tq, _ = act.commands([tgt] * 4, [0.0] * 4, np.full(4, x), np.zeros(4),
+                                 np.full(4, 60.0))
+            act.commit(tq, np.zeros(4))
+            out.append(float(tq[0]))
+            x = e * x + (1 - e) * float(tq[0])
+        return np.array(out)
+
+    g = compensation_gain(CAL.tau_drive_s, CAL.period_s)
+    assert np.ptp(run(1)[-10:]) / 2 == pytest.approx((2 * g - 1) * 2.0, rel=1e-6)
+    assert np.ptp(run(2)[-40:]) < 1e-9
