@@ -5,24 +5,19 @@ part of each maneuver where the car starts turning. Oracle: the chatter definiti
 ``sil.scenario.metrics.chatter_share`` (the same figure the bus check derives from
 bus.blf); the bound is the product goal, 2 % of the periods for the worst command.
 
-Calibration: the shipped one with its smoothing knobs set (``SMOOTH``: 30 ms residual
-steering lag, inverse tire capped at 98 %, 20 ms load filter, observer gain 0.2). The
-shipped defaults leave them off because they cost the limit DLC its gates
-(docs/control.md); with them off the lagging actuators still chatter 10-19 % on these
-maneuvers, so the test states what the
-smooth calibration achieves. Domain: the maneuvers below the handling limit (dlc-gentle,
-circle), ideal and realistic sensors, every load estimator, constraint set, steering
-option, preset and plant actuator mode, the ECU told the plant's actuator model. Not in
-the domain, because they do not meet the goal (docs/control.md, "what is left"):
-objective jz on a plant with actuator lag, and the maneuvers at or beyond the limit.
+Calibration: the shipped one, as ``sil run`` uses it (no override). Domain: the maneuvers
+below the handling limit (dlc-gentle, circle); ideal and realistic sensors with any seed
+0-3; every load estimator, constraint set, steering option, objective, compensation
+setting (auto, on, off), preset and plant actuator mode, the ECU told the plant's actuator
+model. Not in the domain, because they do not meet the goal (docs/control.md, "Command
+chatter: what is left"): the maneuvers at or beyond the handling limit (dlc, slalom,
+step-yaw, dlc-limit: 3-11 % with lagging actuators).
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -34,41 +29,34 @@ from sil.scenario.metrics import command_chatter
 
 #: maneuver -> (speed km/h, seconds simulated: into the first turns)
 MANEUVERS = {"dlc-gentle": (80.0, 3.2), "circle": (60.0, 3.0)}
-SMOOTH = {"compensation_steer_tau_s": 0.03, "inverse_util_max": 0.98, "load_filter_s": 0.02,
-          "actuator_observer_gain": 0.2}
 CHATTER_GOAL = 0.02
 
 
 @st.composite
 def configs(draw: st.DrawFn) -> RunConfig:
     maneuver = draw(st.sampled_from(sorted(MANEUVERS)))
-    objective = draw(st.sampled_from(["jz", "jd"]))
-    actuators = draw(st.sampled_from(
-        ["hardware", "lag-only", "rate-only", "ideal"] if objective == "jd"
-        else ["rate-only", "ideal"]))
     return RunConfig(
         maneuver=maneuver, mode="lockstep", speed_kmh=MANEUVERS[maneuver][0],
         load=draw(st.sampled_from(["st", "ltxy", "ltrpz", "true"])),
         constraint=draw(st.sampled_from(["box", "octagon", "circle", "afv"])),
         steering=draw(st.sampled_from(["normal", "ff"])),
-        objective=objective, actuators=actuators,
+        objective=draw(st.sampled_from(["jz", "jd"])),
+        compensation=draw(st.sampled_from(["auto", "on", "off"])),
+        actuators=draw(st.sampled_from(["hardware", "lag-only", "rate-only", "ideal"])),
         vehicle=draw(st.sampled_from(["default", "paper"])),
         sensors=draw(st.sampled_from(["ideal", "realistic"])),
         seed=draw(st.integers(0, 3)),
     )
 
 
-@settings(max_examples=8, deadline=None, derandomize=True,
+@settings(max_examples=10, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(cfg=configs())
-def test_worst_command_chatter_within_goal(cfg: RunConfig, tmp_path: Path,
-                                          monkeypatch: pytest.MonkeyPatch) -> None:
-    shipped = RunConfig.ecu_calibration
-    monkeypatch.setattr(RunConfig, "ecu_calibration",
-                        lambda self: replace(shipped(self), **SMOOTH))
+def test_worst_command_chatter_within_goal(cfg: RunConfig, tmp_path: Path) -> None:
     man = maneuvers.build(cfg.maneuver, speed_mps=cfg.speed_mps)
     duration = MANEUVERS[cfg.maneuver][1]
-    out = tmp_path / f"{cfg.maneuver}-{cfg.actuators}-{cfg.objective}-{cfg.constraint}"
+    out = tmp_path / (f"{cfg.maneuver}-{cfg.actuators}-{cfg.objective}-{cfg.compensation}-"
+                      f"{cfg.constraint}")
     out.mkdir(parents=True, exist_ok=True)
     raw = run_lockstep(cfg, man.reference, duration, out)
     trace = records.build_trace(raw.plant_rows, raw.ecu_rows)
