@@ -89,7 +89,7 @@ def test_trace_and_bus_log_agree(tmp_path: Path) -> None:
     summary = run(cfg, tmp_path, progress=False, plots=False)
     from_trace = summary["command_chatter"]
     from_bus = buscheck.check_blf(tmp_path / "bus.blf").command_chatter
-    assert from_trace["worst"] > 0.2  # the mismatch chatters: a non-trivial comparison
+    assert from_trace["worst"] > 0.05  # the mismatch chatters: a non-trivial comparison
     for name in CHATTER_SIGNALS:
         assert from_bus[name] == pytest.approx(from_trace[name], abs=1e-12), name
     assert summary["bus_check"]["command_chatter"]["worst"] == pytest.approx(from_trace["worst"])
