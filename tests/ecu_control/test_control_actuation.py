@@ -206,3 +206,155 @@ def test_observer_follows_the_declared_actuator_without_measurement() -> None:
     assert x == pytest.approx(0.01, rel=1e-4)
     d = np.diff(cmds)
     assert np.all(d[1:] * d[:-1] >= -1e-18)
+
+
+def _steer_run(cal: Calibration, targets: list[float], noise: np.ndarray | None = None
+               ) -> list[float]:
+    """Front-left steer commands for a target sequence, the plant being the declared
+    first-order lag simulated in closed form and measured with additive ``noise``."""
+    act = Actuation(cal)
+    e = math.exp(-cal.period_s / cal.tau_steer_s)
+    x = 0.0
+    out = []
+    for k, tgt in enumerate(targets):
+        meas = x + (0.0 if noise is None else float(noise[k]))
+        _, stc = act.commands([0.0] * 4, [tgt] * 4, np.zeros(4), np.full(4, meas),
+                              np.full(4, 60.0))
+        act.commit(np.zeros(4), stc)
+        out.append(float(stc[0]))
+        x = e * x + (1 - e) * float(stc[0])
+    return out
+
+
+def test_steer_taps_cancel_the_period_two_content_of_the_target() -> None:
+    """Oracle: eq. (24) on an exact actuator model gives u_k = g t_k - (g - 1) t_{k-1}, so a
+    target alternating by +-e around c alternates the command by (2 g - 1) e; the mean of
+    two successive targets is c for every k, so with two taps the command settles without
+    a reversal."""
+    base = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=0.0)
+    g = compensation_gain(base.tau_steer_s, base.period_s)
+    e, c = 1e-4, 0.01
+    tgt = [c] * 5 + [c + e * (-1) ** k for k in range(60)]
+    one = np.array(_steer_run(replace(base, compensation_steer_taps=1), tgt))
+    assert np.ptp(one[-10:]) / 2 == pytest.approx((2 * g - 1) * e, rel=1e-6)
+    two = np.array(_steer_run(replace(base, compensation_steer_taps=2), tgt))
+    assert np.ptp(two[-40:]) < 1e-12
+
+
+def test_steer_taps_delay_a_ramp_by_half_a_period() -> None:
+    """Oracle: the two-tap mean of a ramp r k is r (k - 1/2); eq. (24) on the exact model
+    then puts the actuator on that delayed ramp one period later."""
+    cal = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=0.0,
+                  compensation_steer_taps=2)
+    act = Actuation(cal)
+    e = math.exp(-cal.period_s / cal.tau_steer_s)
+    rate, x = 1e-3, 0.0
+    for k in range(30):
+        _, stc = act.commands([0.0] * 4, [rate * k] * 4, np.zeros(4), np.full(4, x),
+                              np.full(4, 60.0))
+        act.commit(np.zeros(4), stc)
+        x = e * x + (1 - e) * float(stc[0])
+    assert x == pytest.approx(rate * (29 - 0.5), rel=1e-9)
+
+
+def test_measurement_noise_reaches_the_command_through_the_observer_gain() -> None:
+    """Oracle: with a constant target the exact model predicts the target every period, so
+    the estimate is target + k (d + n) and the command target - (g - 1) k (d + n), d the
+    actuator's answer to that command, d' = a (1 - k) d - a k n (a = exp(-dT/tau)): the
+    command's standard deviation is (g - 1) k sigma sqrt(1 + a^2 k^2 / (1 - a^2 (1 - k)^2)),
+    0.48 sigma for k = 0.05, 5.3 sigma for 0.5."""
+    rng = np.random.default_rng(1)
+    sigma = 1e-4
+    noise = rng.normal(0.0, sigma, 4000)
+    for k in (0.05, 0.5):
+        cal = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=k)
+        g = compensation_gain(cal.tau_steer_s, cal.period_s)
+        a = math.exp(-cal.period_s / cal.tau_steer_s)
+        expect = (g - 1) * k * sigma * math.sqrt(1 + (a * k) ** 2 / (1 - (a * (1 - k)) ** 2))
+        u = np.array(_steer_run(cal, [0.0] * 4000, noise))
+        assert np.std(u[100:]) == pytest.approx(expect, rel=0.05)
+
+
+def _slip_setup(vx: float = 20.0) -> Actuation:
+    act = Actuation(CAL)
+    act.steer_targets(np.zeros(4), vx, 0.0, 0.0, np.zeros(4))  # straight: wheel vx = vx
+    return act
+
+
+def test_slip_limits_follow_the_tire_models_full_sliding() -> None:
+    """Oracle: the brush model is in full sliding in pure slip where Cs |sigma_x| = 3 mu,
+    sigma_x = kappa / (1 + kappa): kappa = s / (1 - s) driving, -s / (1 + s) braking,
+    s = 3 mu / Cs; the brush force there is mu Fz (and no more beyond)."""
+    from ecu.tire import brush_force
+
+    act = _slip_setup()
+    s = 3 * CAL.mu_nominal / CAL.cs_per_fz
+    assert act.kappa_drive_max == pytest.approx(s / (1 - s))
+    assert act.kappa_brake_min == pytest.approx(-s / (1 + s))
+    for k in (act.kappa_drive_max, act.kappa_brake_min):
+        fx, _ = brush_force(k, 0.0, 3000.0, CAL.mu_nominal, CAL.cs_per_fz, CAL.ca_per_fz)
+        assert abs(fx) == pytest.approx(CAL.mu_nominal * 3000.0, rel=1e-9)
+
+
+def test_slip_limiter_exact_boundary_and_proportional_cut() -> None:
+    """At the slip limit exactly: no correction; beyond it: the torque falls by gain x the
+    wheel-speed excess, never past zero, and only on the side that spins (drive) or locks
+    (brake) the wheel."""
+    act = _slip_setup(20.0)
+    r = CAL.wheel_radius_m
+    w_hi = 20.0 * (1 + act.kappa_drive_max) / r
+    w_lo = 20.0 * (1 + act.kappa_brake_min) / r
+    k = CAL.slip_control_gain_nm_s
+    assert k > 0.0
+    ws = np.array([w_hi, w_hi + 1.0, w_lo - 1.0, w_hi + 1e3])
+    out = act.limit_slip([300.0, 300.0, -300.0, 300.0], ws)
+    assert out[0] == 300.0  # on the limit
+    assert out[1] == pytest.approx(300.0 - k * 1.0)
+    assert out[2] == pytest.approx(-300.0 + k * 1.0)
+    assert out[3] == 0.0  # cut to zero, not reversed
+    # braking a spinning wheel, driving a locking one: untouched
+    assert act.limit_slip([-300.0, 300.0, 0.0, 0.0], np.array([w_hi + 5, w_lo - 5, 0, 0])
+                          )[:2] == [-300.0, 300.0]
+
+
+def test_steering_window_centre_by_compensation() -> None:
+    """Compensating a declared lag: the actuator model's state; not compensating a lagging
+    actuator: the limiter's last command; an actuator without lag: the measurement."""
+    from dbc.types import Commands
+
+    meas = np.full(4, 0.01)
+    last = Commands(torque_nm=np.zeros(4), steer_rad=np.full(4, 0.03))
+    comp = Actuation(CAL.declare_actuators("hardware"), compensate_dynamics=True)
+    assert np.allclose(comp.window_steer_rad(meas, last), meas)  # no model state yet
+    comp.commands([0.0] * 4, [0.02] * 4, np.zeros(4), meas, np.full(4, 60.0), last)
+    comp.commit(np.zeros(4), np.full(4, 0.05))
+    est = comp.window_steer_rad(meas, last)
+    assert np.allclose(est, comp.predict_steer(0.01, 0.05))
+    plain = Actuation(CAL.declare_actuators("hardware"), compensate_dynamics=False)
+    assert np.allclose(plain.window_steer_rad(meas, last), 0.03)
+    ideal = Actuation(CAL.declare_actuators("ideal"), compensate_dynamics=False)
+    assert np.allclose(ideal.window_steer_rad(meas, last), meas)
+
+
+def test_torque_taps_cancel_the_period_two_content() -> None:
+    """Oracle as for the steering: with an exact motor model, a torque target alternating by
+    +-e gives a command alternating by (2 g - 1) e with one tap and a constant one with
+    two."""
+    def run(taps: int) -> np.ndarray:
+        cal = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=0.0,
+                      compensation_torque_taps=taps)
+        act = Actuation(cal)
+        e = math.exp(-cal.period_s / cal.tau_drive_s)
+        x, out = 0.0, []
+        for k in range(60):
+            tgt = 100.0 + (0.0 if k < 5 else 2.0 * (-1) ** k)
+            tq, _ = act.commands([tgt] * 4, [0.0] * 4, np.full(4, x), np.zeros(4),
+                                 np.full(4, 60.0))
+            act.commit(tq, np.zeros(4))
+            out.append(float(tq[0]))
+            x = e * x + (1 - e) * float(tq[0])
+        return np.array(out)
+
+    g = compensation_gain(CAL.tau_drive_s, CAL.period_s)
+    assert np.ptp(run(1)[-10:]) / 2 == pytest.approx((2 * g - 1) * 2.0, rel=1e-6)
+    assert np.ptp(run(2)[-40:]) < 1e-9
