@@ -11,6 +11,7 @@ a command at the internal step after it arrives).
 from __future__ import annotations
 
 import collections
+import gc
 import queue
 import time
 import uuid
@@ -191,6 +192,10 @@ def run_lockstep(
             send(foreign_bus, frame, frame.timestamp)
 
     n_cycles = round(duration_s / period_s)
+    # The heap built so far (modules, maneuver, solver, JIT kernels) is left out of the
+    # collector's passes for the loop: a full pass over it costs tens of milliseconds and
+    # finds nothing; the young objects of the loop are still collected as usual.
+    gc.freeze()
     t_wall = time.perf_counter()
     first_cycle_unix_s: float | None = None
     with can.BLFWriter(out / "bus.blf") as blf:
@@ -244,6 +249,7 @@ def run_lockstep(
                         plant_core.receive(msg, t_cmd)
                 plant_core.integrate_to(t_k + period_s)
         finally:
+            gc.unfreeze()
             close = getattr(plant, "close", None)
             if close is not None:
                 close()
