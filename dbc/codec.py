@@ -44,7 +44,14 @@ import can
 import cantools
 import numpy as np
 
-from dbc.e2e import COUNTER_INVALID, COUNTER_MODULO, crc8_from_register, data_id_register
+from dbc.e2e import (
+    COUNTER_INVALID,
+    COUNTER_MODULO,
+    CRC_STEP,
+    CRC_XOR_OUT,
+    crc8_from_register,
+    data_id_register,
+)
 from dbc.types import Commands, EcuMode, EcuStatus, Sensors
 
 DBC_PATH = Path(__file__).with_name("vehicle.dbc")
@@ -283,13 +290,72 @@ def _to_raw(sig: SignalSpec, value: float, saturate: bool) -> int:
     return r
 
 
-def _encode_plan(spec: FrameSpec) -> tuple[tuple, ...]:
-    """Per signal, what ``_Encoder._frame`` needs, in signal order."""
-    return tuple(
-        (sig.field, sig.index, _WRAP_FIELDS.get(sig.field), sig.degrees, sig.offset, sig.scale,
-         sig.raw_min, sig.raw_max, sig.start, (1 << sig.length) - 1, sig.name)
-        for sig in spec.signals
-    )
+_DEG_PER_RAD = 180.0 / math.pi  # what math.degrees multiplies by
+_RAD_PER_DEG = math.pi / 180.0  # what math.radians multiplies by
+
+
+def _encoder_source(spec: FrameSpec, saturate: bool) -> str:
+    """Python source of one message's frame builder: ``_to_raw`` per signal and
+    ``_pack_fast`` unrolled into straight-line code with the message's constants in it
+    (no plan tuples, loops or attribute look-ups per signal; tested equal to
+    ``_Encoder._frame_reference``)."""
+    lines = [f"def encode_{spec.name}(value, counter):", "    word = counter << 8"]
+    for i, sig in enumerate(spec.signals):
+        x, v = f"x{i}", f"v{i}"
+        item = f"[{sig.index}]" if sig.index is not None else ""
+        lines.append(f"    {x} = value.{sig.field}{item}")
+        wrap = _WRAP_FIELDS.get(sig.field)
+        if isinstance(wrap, float):
+            lines.append(f"    {x} = remainder({x}, {wrap!r})")
+        elif wrap is not None:
+            lines.append(f"    {x} = int({x}) % {wrap!r}")
+        lines += [f"    {v} = float({x})",
+                  f"    if not isfinite({v}):",
+                  f"        raise ValueError(f'{sig.name}: non-finite value {{{v}!r}} is never "
+                  "encoded')"]
+        if sig.degrees:
+            lines.append(f"    {v} = {v} * {_DEG_PER_RAD!r}")
+        q = f"{v} / {sig.scale!r}" if sig.offset == 0 else \
+            f"({v} - {sig.offset!r}) / {sig.scale!r}"
+        lines.append(f"    q = {q}")
+        lo, hi = sig.raw_min, sig.raw_max
+        if saturate:  # q >= hi rounds to hi or beyond, saturated to hi (and alike at lo)
+            lines += [f"    if q >= {hi}:", f"        r = {hi}", f"    elif q <= {lo}:",
+                      f"        r = {lo}", "    else:", "        r = round(q)"]
+        else:
+            lines += [f"    if q >= {hi + 1} or q <= {lo - 1}:",
+                      f"        raise ValueError(f'{sig.name}: {{{x}!r}} outside the DBC "
+                      "range')",
+                      "    r = round(q)",
+                      f"    if r > {hi} or r < {lo}:",
+                      f"        raise ValueError(f'{sig.name}: {{{x}!r}} outside the DBC "
+                      "range')"]
+        lines.append(f"    word |= (r & {(1 << sig.length) - 1}) << {sig.start}")
+    lines.append(f"    data = bytearray(word.to_bytes({spec.length}, 'little'))")
+    crc = str(spec.crc_register)
+    for b in range(1, spec.length):
+        lines.append(f"    c = STEP[{crc} ^ data[{b}]]")
+        crc = "c"
+    lines += [f"    data[0] = {crc} ^ XOR_OUT",
+              f"    return Message(arbitration_id={spec.frame_id}, data=data, "
+              f"is_extended_id=False, dlc={spec.length})"]
+    return "\n".join(lines) + "\n"
+
+
+def _compile(source: str, name: str) -> Callable[..., Any]:
+    namespace: dict[str, Any] = {
+        "remainder": math.remainder, "isfinite": math.isfinite, "STEP": CRC_STEP,
+        "XOR_OUT": CRC_XOR_OUT, "Message": can.Message, "np": np, "Sensors": Sensors,
+        "Commands": Commands,
+    }
+    exec(compile(source, f"<dbc.codec {name}>", "exec"), namespace)  # noqa: S102
+    return namespace[name]
+
+
+@cache
+def _frame_encoder(name: str, saturate: bool) -> Callable[[Any, int], can.Message]:
+    """The compiled frame builder of message ``name``: ``(value, counter) -> frame``."""
+    return _compile(_encoder_source(spec_by_name(name), saturate), f"encode_{name}")
 
 
 class _Encoder:
@@ -301,44 +367,13 @@ class _Encoder:
     def __init__(self) -> None:
         self._specs = _specs(self._kind)
         self._counters = [0] * len(self._specs)
-        self._plans = tuple(_encode_plan(s) for s in self._specs)
+        self._encoders = tuple(_frame_encoder(s.name, self._saturate) for s in self._specs)
 
     def _frame(self, k: int, spec: FrameSpec, value: Any) -> can.Message:
-        """One frame: ``_to_raw`` per signal, then ``_pack_fast``, fused into one loop over
-        a per-message plan (no call or attribute look-up per signal; tested equal)."""
-        saturate = self._saturate
+        """One frame of message ``k`` by its compiled builder (advances its counter)."""
         c = self._counters[k]
         self._counters[k] = (c + 1) % COUNTER_MODULO
-        word = c << 8
-        for field, index, wrap, degrees, offset, scale, lo, hi, start, mask, name in \
-                self._plans[k]:
-            x = getattr(value, field)
-            if index is not None:
-                x = x[index]
-            if wrap is not None:
-                x = math.remainder(x, wrap) if isinstance(wrap, float) else int(x) % wrap
-            v = float(x)
-            if not math.isfinite(v):
-                raise ValueError(f"{name}: non-finite value {v!r} is never encoded")
-            if degrees:
-                v = math.degrees(v)
-            q = (v - offset) / scale
-            if q >= hi + 1:
-                r = hi + 1
-            elif q <= lo - 1:
-                r = lo - 1
-            else:
-                r = round(q)
-            if r > hi or r < lo:
-                if not saturate:
-                    raise ValueError(f"{name}: {x!r} outside the DBC range")
-                r = hi if r > hi else lo
-            word |= (r & mask) << start
-        data = bytearray(word.to_bytes(spec.length, "little"))
-        data[0] = crc8_from_register(spec.crc_register, memoryview(data)[1:])
-        return can.Message(
-            arbitration_id=spec.frame_id, data=data, is_extended_id=False, dlc=spec.length
-        )
+        return self._encoders[k](value, c)
 
     def _frame_reference(self, k: int, spec: FrameSpec, value: Any) -> can.Message:
         """The same frame by ``_to_raw`` and ``_pack_fast`` (readable; the oracle of
@@ -358,7 +393,13 @@ class _Encoder:
 
     def encode(self, value: Any) -> list[can.Message]:
         """Encode ``value`` into one frame per message (raises ValueError on non-finite)."""
-        return [self._frame(k, s, value) for k, s in enumerate(self._specs)]
+        counters = self._counters
+        out = []
+        for k, enc in enumerate(self._encoders):
+            c = counters[k]
+            counters[k] = (c + 1) % COUNTER_MODULO
+            out.append(enc(value, c))
+        return out
 
 
 class SensorEncoder(_Encoder):
@@ -377,15 +418,22 @@ class SensorEncoder(_Encoder):
     def __init__(self) -> None:
         super().__init__()
         self._tick = 0
+        self._schedule = tuple((k, s.period_ticks, s.phase_ticks, self._encoders[k])
+                               for k, s in enumerate(self._specs))
 
     def encode(self, value: Sensors, force_all: bool = False) -> list[can.Message]:
         """Frames due this period, in DBC order."""
         t = self._tick
         self._tick += 1
+        if force_all or t == 0:
+            return super().encode(value)
+        counters = self._counters
         out = []
-        for k, s in enumerate(self._specs):
-            if force_all or t == 0 or t % s.period_ticks == s.phase_ticks:
-                out.append(self._frame(k, s, value))
+        for k, period, phase, enc in self._schedule:
+            if t % period == phase:
+                c = counters[k]
+                counters[k] = (c + 1) % COUNTER_MODULO
+                out.append(enc(value, c))
         return out
 
 
@@ -442,14 +490,65 @@ class _Slot:
         self.stale_counted = False
 
 
-def _decode_plan(spec: FrameSpec) -> tuple[tuple, ...]:
-    """Per signal, what ``_Receiver._feed`` needs to unpack it: start bit, mask, sign bit
-    (0 when unsigned), 2**length, raw limits, scaling, degrees flag."""
-    return tuple(
-        (sig.start, (1 << sig.length) - 1, (1 << (sig.length - 1)) if sig.signed else 0,
-         1 << sig.length, sig.raw_min, sig.raw_max, sig.scale, sig.offset, sig.degrees)
-        for sig in spec.signals
-    )
+def _decode_reference(spec: FrameSpec, word: int) -> tuple[float, ...] | None:
+    """SI values of a frame's data signals from its little-endian integer, None when a raw
+    value lies outside the DBC [min|max] (readable; the oracle of the compiled decoders)."""
+    values = []
+    for sig in spec.signals:
+        r = (word >> sig.start) & ((1 << sig.length) - 1)
+        if sig.signed and r >> (sig.length - 1):
+            r -= 1 << sig.length
+        if r < sig.raw_min or r > sig.raw_max:
+            return None
+        v = r * sig.scale + sig.offset
+        values.append(math.radians(v) if sig.degrees else v)
+    return tuple(values)
+
+
+def _decoder_source(spec: FrameSpec) -> str:
+    """Python source of one message's decoder, ``_decode_reference`` unrolled with the
+    message's constants in it (tested equal to it)."""
+    lines = [f"def decode_{spec.name}(word):"]
+    names = []
+    for i, sig in enumerate(spec.signals):
+        r, v = f"r{i}", f"v{i}"
+        lines.append(f"    {r} = (word >> {sig.start}) & {(1 << sig.length) - 1}")
+        if sig.signed:
+            lines += [f"    if {r} >> {sig.length - 1}:", f"        {r} -= {1 << sig.length}"]
+        lines += [f"    if {r} < {sig.raw_min} or {r} > {sig.raw_max}:", "        return None"]
+        val = f"{r} * {sig.scale!r} + {sig.offset!r}"
+        lines.append(f"    {v} = ({val}) * {_RAD_PER_DEG!r}" if sig.degrees else f"    {v} = {val}")
+        names.append(v)
+    lines.append(f"    return ({', '.join(names)},)")
+    return "\n".join(lines) + "\n"
+
+
+@cache
+def _frame_decoder(name: str) -> Callable[[int], tuple[float, ...] | None]:
+    """The compiled decoder of message ``name``: ``word -> values | None``."""
+    return _compile(_decoder_source(spec_by_name(name)), f"decode_{name}")
+
+
+def _builder_source(specs: tuple[FrameSpec, ...], cls: str) -> str:
+    """Python source of a function that assembles ``cls`` from the receive slots of
+    ``specs`` (in order), None while any message has no valid frame yet: ``_fields``
+    unrolled (per-wheel fields as float64 arrays, 0.0 where no message carries a wheel)."""
+    lines = [f"def build_{cls}(slots):"]
+    scalars: dict[str, str] = {}
+    arrays: dict[str, list[str]] = {}
+    for k, spec in enumerate(specs):
+        lines.append(f"    m{k} = slots[{k}].values")
+        for i, sig in enumerate(spec.signals):
+            if sig.index is None:
+                scalars[sig.field] = f"m{k}[{i}]"
+            else:
+                arrays.setdefault(sig.field, ["0.0"] * 4)[sig.index] = f"m{k}[{i}]"
+    missing = " or ".join(f"m{k} is None" for k in range(len(specs)))
+    lines += [f"    if {missing}:", "        return None"]
+    args = [f"{f}={v}" for f, v in scalars.items()]
+    args += [f"{f}=np.array(({', '.join(v)}), dtype=np.float64)" for f, v in arrays.items()]
+    lines.append(f"    return {cls}({', '.join(args)})")
+    return "\n".join(lines) + "\n"
 
 
 class _Receiver:
@@ -460,9 +559,9 @@ class _Receiver:
     def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
         self._clock = clock
         self._specs = tuple(s for k in self._kinds for s in _specs(k))
-        self._by_id = {s.frame_id: (s, _Slot()) for s in self._specs}
-        self._decode_plans = {s.frame_id: _decode_plan(s) for s in self._specs}
+        self._by_id = {s.frame_id: (s, _Slot(), _frame_decoder(s.name)) for s in self._specs}
         self._slots = {s.name: self._by_id[s.frame_id][1] for s in self._specs}
+        self._slot_list = tuple(self._slots[s.name] for s in self._specs)
         self._known = _spec_by_id()
         self.rejects: dict[str, int] = {}
         self.ignored = 0
@@ -507,26 +606,22 @@ class _Receiver:
                 self.ignored += 1
                 return RxResult(False, "not_mine")
             return self._reject("unknown_id")
-        spec, slot = entry
+        spec, slot, decode = entry
         data = msg.data
         if len(data) != spec.length or msg.dlc != spec.length:
             return self._reject("length")
-        if crc8_from_register(spec.crc_register, memoryview(data)[1:]) != data[0]:
+        step = CRC_STEP
+        c = spec.crc_register
+        for b in data[1:]:
+            c = step[c ^ b]
+        if c ^ CRC_XOR_OUT != data[0]:
             return self._reject("crc")
         counter = data[1] & 0x0F
         if counter == COUNTER_INVALID:
             return self._reject("counter")
-        word = int.from_bytes(data, "little")
-        values = []
-        for start, mask, sign_bit, full, lo, hi, scale, offset, degrees in \
-                self._decode_plans[fid]:
-            r = (word >> start) & mask
-            if sign_bit and r & sign_bit:
-                r -= full
-            if r < lo or r > hi:
-                return self._reject("range")
-            v = r * scale + offset
-            values.append(math.radians(v) if degrees else v)
+        values = decode(int.from_bytes(data, "little"))
+        if values is None:
+            return self._reject("range")
         t = self._clock() if now is None else now
         timeout_s = spec.timeout_s
         if slot.t_last is not None and t - slot.t_last > timeout_s and not slot.stale_counted:
@@ -551,7 +646,7 @@ class _Receiver:
         slot.counter = counter
         slot.t_ref = t
         slot.t_last = t
-        slot.values = tuple(values)
+        slot.values = values
         slot.stale_counted = False
         self.accepted += 1
         return _OK
@@ -599,10 +694,13 @@ class SensorReceiver(_Receiver):
 
     _kinds = ("sensor",)
 
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(clock)
+        self._build = _compile(_builder_source(self._specs, "Sensors"), "build_Sensors")
+
     def value(self) -> Sensors | None:
         """Sensors from the latest valid frame of every message; None until all seen."""
-        f = self._fields()
-        return None if f is None else Sensors(**f)
+        return self._build(self._slot_list)
 
 
 class CommandReceiver(_Receiver):
@@ -610,10 +708,13 @@ class CommandReceiver(_Receiver):
 
     _kinds = ("command",)
 
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(clock)
+        self._build = _compile(_builder_source(self._specs, "Commands"), "build_Commands")
+
     def value(self) -> Commands | None:
         """Commands from the latest valid frame of every command message; None until all seen."""
-        f = self._fields()
-        return None if f is None else Commands(**f)
+        return self._build(self._slot_list)
 
 
 class StatusReceiver(_Receiver):

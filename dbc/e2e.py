@@ -16,12 +16,12 @@ from crccheck.crc import Crc8SaeJ1850
 
 COUNTER_MODULO = 15  # alive counter runs 0..14; 15 never sent
 COUNTER_INVALID = 15
-_XOR_OUT = Crc8SaeJ1850.xor_output()
+CRC_XOR_OUT = Crc8SaeJ1850.xor_output()
 
-# _STEP[r] = register after feeding one zero byte into register r; for a non-reflected
-# CRC-8 the next register for byte b is _STEP[r ^ b]. Computed with crccheck.
-_STEP: tuple[int, ...] = tuple(
-    Crc8SaeJ1850(initvalue=r).process(b"\x00").final() ^ _XOR_OUT for r in range(256)
+# CRC_STEP[r] = register after feeding one zero byte into register r; for a non-reflected
+# CRC-8 the next register for byte b is CRC_STEP[r ^ b]. Computed with crccheck.
+CRC_STEP: tuple[int, ...] = tuple(
+    Crc8SaeJ1850(initvalue=r).process(b"\x00").final() ^ CRC_XOR_OUT for r in range(256)
 )
 
 
@@ -29,16 +29,16 @@ def data_id_register(data_id: int) -> int:
     """CRC register after the Data ID's low and high byte (the per-message start value)."""
     if not 0 <= data_id <= 0xFFFF:
         raise ValueError(f"Data ID {data_id} is not 16-bit")
-    return Crc8SaeJ1850().process(bytes((data_id & 0xFF, data_id >> 8))).final() ^ _XOR_OUT
+    return Crc8SaeJ1850().process(bytes((data_id & 0xFF, data_id >> 8))).final() ^ CRC_XOR_OUT
 
 
 def crc8_from_register(register: int, payload: bytes | bytearray | memoryview) -> int:
     """Finish the CRC from a precomputed register over ``payload`` (bytes 1..n-1)."""
-    step = _STEP
+    step = CRC_STEP
     r = register
     for b in payload:
         r = step[r ^ b]
-    return r ^ _XOR_OUT
+    return r ^ CRC_XOR_OUT
 
 
 def e2e_crc(data_id: int, payload: bytes | bytearray) -> int:

@@ -77,3 +77,64 @@ def test_fused_encoder_equals_reference(data) -> None:
                 got = _outcome(fast._frame, k, spec, value)
                 want = _outcome(ref._frame_reference, k, spec, value)
                 assert got == want, spec.name
+
+
+# --- the compiled decoders against their reference and against cantools -------------------
+@st.composite
+def frame_word(draw):
+    """A message and any bit pattern of its length (raw values in and out of range)."""
+    spec = draw(st.sampled_from(SPECS))
+    return spec, draw(st.integers(0, (1 << (8 * spec.length)) - 1))
+
+
+@settings(max_examples=500, deadline=None)
+@given(frame_word())
+def test_compiled_decoder_equals_reference_and_cantools(case) -> None:
+    """Bit-identical to the readable decoder (None exactly when a raw value is outside the
+    DBC range), and equal to cantools' scaled decode of the same bytes."""
+    import math
+
+    from dbc.codec import _decode_reference, _frame_decoder
+
+    spec, word = case
+    got = _frame_decoder(spec.name)(word)
+    want = _decode_reference(spec, word)
+    assert got == want
+    data = word.to_bytes(spec.length, "little")
+    raw = spec.message.decode(data, decode_choices=False, scaling=False)
+    in_range = all(s.raw_min <= raw[s.name] <= s.raw_max for s in spec.signals)
+    assert (got is not None) == in_range
+    if got is not None:
+        scaled = spec.message.decode(data, decode_choices=False, scaling=True)
+        for sig, v in zip(spec.signals, got, strict=True):
+            ref = math.radians(scaled[sig.name]) if sig.degrees else scaled[sig.name]
+            assert math.isclose(v, ref, rel_tol=1e-12, abs_tol=1e-12), sig.name
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.data())
+def test_compiled_value_builders_equal_field_assembly(data) -> None:
+    """``value()`` of the sensor and command receivers equals the generic per-signal
+    assembly (``_fields``) for any decoded values, and is None while a message is missing."""
+    import numpy as np
+
+    from dbc import CommandReceiver, Commands, SensorReceiver, Sensors
+
+    for cls, typ in ((SensorReceiver, Sensors), (CommandReceiver, Commands)):
+        rx = cls(clock=lambda: 0.0)
+        missing = data.draw(st.integers(-1, len(rx._specs) - 1))
+        for k, spec in enumerate(rx._specs):
+            if k != missing:
+                rx._slot_list[k].values = tuple(
+                    data.draw(st.floats(-1e4, 1e4)) for _ in spec.signals)
+        got = rx.value()
+        if missing >= 0:
+            assert got is None and rx._fields() is None
+            continue
+        want = typ(**rx._fields())
+        for name, w in vars(want).items():
+            g = getattr(got, name)
+            if isinstance(w, np.ndarray):
+                assert g.dtype == np.float64 and np.array_equal(g, w), name
+            else:
+                assert g == w, name
