@@ -348,7 +348,7 @@ def _compile(source: str, name: str) -> Callable[..., Any]:
         "XOR_OUT": CRC_XOR_OUT, "Message": can.Message, "np": np, "Sensors": Sensors,
         "Commands": Commands,
     }
-    exec(compile(source, f"<dbc.codec {name}>", "exec"), namespace)  # noqa: S102
+    exec(compile(source, f"<dbc.codec {name}>", "exec"), namespace)
     return namespace[name]
 
 
