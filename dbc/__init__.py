@@ -18,6 +18,8 @@ from dbc.codec import (
     StatusEncoder,
     StatusReceiver,
     command_raw,
+    command_signal_names,
+    command_values,
     database,
     frame_from_raw,
 )
@@ -42,6 +44,8 @@ __all__ = [
     "StatusEncoder",
     "StatusReceiver",
     "command_raw",
+    "command_signal_names",
+    "command_values",
     "database",
     "frame_from_raw",
     "limits",

@@ -737,6 +737,50 @@ class StatusReceiver(_Receiver):
         )
 
 
+def _raw_source(spec: FrameSpec) -> str:
+    """Python source of a function from a frame's integer to the raw integers of its data
+    signals, in DBC order (the receivers' unpacking without scaling or range check)."""
+    lines = [f"def raw_{spec.name}(word):"]
+    for i, sig in enumerate(spec.signals):
+        lines.append(f"    r{i} = (word >> {sig.start}) & {(1 << sig.length) - 1}")
+        if sig.signed:
+            lines += [f"    if r{i} >> {sig.length - 1}:", f"        r{i} -= {1 << sig.length}"]
+    lines.append(f"    return ({', '.join(f'r{i}' for i in range(len(spec.signals)))},)")
+    return "\n".join(lines) + "\n"
+
+
+@cache
+def _command_unpackers() -> dict[int, tuple[int, Callable[[int], tuple[int, ...]]]]:
+    return {s.frame_id: (s.length, _compile(_raw_source(s), f"raw_{s.name}"))
+            for s in command_specs()}
+
+
+def command_signal_names(frame_id: int) -> tuple[str, ...]:
+    """Names of the data signals of a command frame, in the order ``command_values`` gives."""
+    return tuple(sig.name for sig in _spec_by_id()[frame_id].signals)
+
+
+def command_values(msg: can.Message) -> tuple[int, ...] | None:
+    """Raw integers of the data signals of a command frame, in DBC order (the order of
+    ``command_signal_names``); the hot-path form of ``command_raw`` (tested equal).
+
+    None (never raises) when ``msg`` is not a well-formed command frame: wrong frame type,
+    ID or length. The CRC and counter are not checked here (the receiver does).
+    """
+    try:
+        if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+            return None
+        entry = _command_unpackers().get(msg.arbitration_id)
+        if entry is None:
+            return None
+        data = msg.data
+        if len(data) != entry[0]:
+            return None
+        return entry[1](int.from_bytes(data, "little"))
+    except Exception:
+        return None
+
+
 def command_raw(msg: can.Message) -> dict[str, int] | None:
     """Raw integers of every signal of a command frame (for the raw-unit limit checks).
 

@@ -8,7 +8,7 @@ never floats (see ../shared/NOTES.md section 2).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 CONTROL_PERIOD_S = 0.010
 
@@ -116,7 +116,62 @@ def check_command_frame(
     return None
 
 
+def check_command_values(
+    values: Sequence[int],
+    prev: Sequence[int] | None,
+    signal_limits: Sequence[tuple[int, int]],
+    periods: int = 1,
+) -> str | None:
+    """``check_command_frame`` on raw values in a fixed signal order (the hot path).
+
+    ``values`` and ``prev`` (the last accepted frame of the same ID, or None: magnitude
+    only) as from ``dbc.command_values``; ``signal_limits`` the (magnitude, rate-per-period)
+    raw limits of each signal in that order (``command_signal_limits``). Same verdict as
+    ``check_command_frame`` on the same frame (tested equal).
+    """
+    if prev is None:
+        for v, (max_raw, _) in zip(values, signal_limits, strict=True):
+            if v > max_raw or v < -max_raw:
+                return REASON_MAGNITUDE
+        return None
+    for v, p, (max_raw, rate_raw) in zip(values, prev, signal_limits, strict=True):
+        if v > max_raw or v < -max_raw:
+            return REASON_MAGNITUDE
+        rate = rate_raw * periods
+        if v - p > rate or p - v > rate:
+            return REASON_RATE
+    return None
+
+
+def command_signal_limits(names: Sequence[str]) -> tuple[tuple[int, int], ...]:
+    """(magnitude, rate-per-period) raw limits of each named command signal."""
+    return tuple(COMMAND_SIGNAL_LIMITS[n] for n in names)
+
+
 _WHEEL_INDEX = {"FL": 0, "FR": 1, "RL": 2, "RR": 3}
+
+
+def command_targets(names: Sequence[str]) -> tuple[tuple[bool, int], ...]:
+    """Per command signal: (is a torque, wheel index) -- where ``apply_command_values``
+    writes it."""
+    out = []
+    for name in names:
+        if not name.startswith(("TrqDem_", "StrDem_")):
+            raise ValueError(f"{name} is not a command signal")
+        out.append((name.startswith("TrqDem_"), _WHEEL_INDEX[name[-2:]]))
+    return tuple(out)
+
+
+def apply_command_values(
+    values: Sequence[int], targets: Sequence[tuple[bool, int]], torque_nm, steer_rad
+) -> None:
+    """``apply_command_raw`` on raw values in a fixed signal order, with the signals'
+    targets from ``command_targets`` (the hot path; same values written)."""
+    for v, (is_torque, i) in zip(values, targets, strict=True):
+        if is_torque:
+            torque_nm[i] = v * TORQUE_LSB_NM
+        else:
+            steer_rad[i] = math.radians(v * STEER_LSB_DEG)
 
 
 def apply_command_raw(raw: Mapping[str, int], torque_nm, steer_rad) -> None:

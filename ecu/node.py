@@ -69,6 +69,9 @@ class EcuCore:
         self.monitor = SafetyMonitor()
         self.feedback = CommandFeedbackMonitor(feedback_config)
         self._command_ids = dbc.COMMAND_FRAME_IDS
+        self._command_targets = {
+            fid: limits.command_targets(dbc.command_signal_names(fid)) for fid in self._command_ids
+        }
         self.modes = ModeMachine(mode_config)
         self.counters = EcuCounters()
         self._last_step_us = 0.0
@@ -163,9 +166,10 @@ class EcuCore:
     def _note_sent(self, frames: list[can.Message]) -> None:
         for frame in frames:
             self.feedback.note_sent(frame)
-            raw = dbc.command_raw(frame)
-            if raw is not None:
-                limits.apply_command_raw(raw, self._sent_torque_nm, self._sent_steer_rad)
+            values = dbc.command_values(frame)
+            if values is not None:
+                limits.apply_command_values(values, self._command_targets[frame.arbitration_id],
+                                            self._sent_torque_nm, self._sent_steer_rad)
 
     def release(self, result: CycleResult, now: float) -> list[can.Message]:
         """The cycle made its deadline: pass its commands through the monitor, then send.

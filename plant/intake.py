@@ -37,7 +37,13 @@ class CommandIntake:
         self.timeout_s = timeout_s
         self.clock = clock
         self.limit_violations: Counter[str] = Counter()
-        self._last_raw: dict[int, dict[str, int]] = {}
+        self._last_raw: dict[int, tuple[int, ...]] = {}  # raw values, dbc.command_values
+        # per command ID: the raw limits and the actuator of each signal, in its order
+        self._signals = {
+            fid: (limits.command_signal_limits(names := dbc.command_signal_names(fid)),
+                  limits.command_targets(names))
+            for fid in dbc.COMMAND_FRAME_IDS
+        }
         self._last_t: dict[int, float] = {}
         self.torque_nm = np.zeros(4)  # demands as last accepted, per wheel
         self.steer_rad = np.zeros(4)
@@ -56,10 +62,11 @@ class CommandIntake:
         alive-counter reference, the rate reference and the demands as they were.
         Only a frame that passes all of them changes the demands of its own actuators.
         """
-        if msg.arbitration_id not in dbc.COMMAND_FRAME_IDS:
+        signals = self._signals.get(msg.arbitration_id)
+        if signals is None:
             return False
         now = self.clock()
-        judged: list[dict[str, int]] = []
+        judged: list[tuple[int, ...]] = []
         if not self.receiver.feed(msg, now=now, veto=lambda m: self._judge(m, now, judged)
                                   ).accepted:
             return False
@@ -67,21 +74,22 @@ class CommandIntake:
         raw = judged[0]
         self._last_raw[fid] = raw
         self._last_t[fid] = now
-        limits.apply_command_raw(raw, self.torque_nm, self.steer_rad)
+        limits.apply_command_values(raw, signals[1], self.torque_nm, self.steer_rad)
         self.last_valid_s = now
         self.failsafe = False
         self.commands_applied += 1
         return True
 
-    def _judge(self, msg: can.Message, now: float, out: list[dict[str, int]]) -> str | None:
+    def _judge(self, msg: can.Message, now: float, out: list[tuple[int, ...]]) -> str | None:
         """The limit verdict on an E2E-valid frame (None: within limits); changes nothing
         but the violation count. The decoded raw values are handed back in ``out``."""
-        raw = dbc.command_raw(msg)
+        raw = dbc.command_values(msg)
         if raw is None:
             return "undecodable"
         fid = msg.arbitration_id
         periods = limits.periods_between(now - self._last_t.get(fid, now))
-        reason = limits.check_command_frame(raw, self._last_raw.get(fid), periods)
+        reason = limits.check_command_values(raw, self._last_raw.get(fid),
+                                             self._signals[fid][0], periods)
         if reason is not None:
             self.limit_violations[reason] += 1
             return reason

@@ -1,7 +1,7 @@
 """Safety monitor on the encoded command frames (opendbc style), written apart from the limiter.
 
 Whoever sends the command frames passes them through ``check(msgs, now)`` and sends only
-what it returns. Per command frame, on its raw CAN integers (``dbc.command_raw``):
+what it returns. Per command frame, on its raw CAN integers (``dbc.command_values``):
 
 1. well formed: a standard data frame with a command ID and the DBC length, else blocked
    ("unknown_id" / "length"); frames of the ECU status ID pass untouched, any other ID is
@@ -52,6 +52,11 @@ class SafetyMonitor:
             spec_by_name(n).frame_id: spec_by_name(n).length
             for n in ("TorqueCmd_F", "TorqueCmd_R", "SteerCmd_F", "SteerCmd_R")
         }
+        # per command ID: its signals (in dbc.command_values order) and their raw limits
+        self._signals = {
+            fid: (names := dbc.command_signal_names(fid), limits.command_signal_limits(names))
+            for fid in self._lengths
+        }
         self._ref: dict[str, int | None] = {}
         self._last_t: dict[int, float] = {}
         self.blocked: dict[str, int] = {}
@@ -84,8 +89,8 @@ class SafetyMonitor:
             return "unknown_id"
         if len(msg.data) != self._lengths[fid]:
             return "length"
-        raw = dbc.command_raw(msg)
-        if raw is None:
+        values = dbc.command_values(msg)
+        if values is None:
             return "length"
         if fid in seen:
             return "duplicate"
@@ -93,19 +98,19 @@ class SafetyMonitor:
             last = self._last_t.get(fid)
             if last is not None and now - last < self.min_interval_s:
                 return "too_often"
-        signals = [(n, v) for n, v in raw.items() if n in limits.COMMAND_SIGNAL_LIMITS]
-        for name, _ in signals:
-            if self._ref[name] is None:
+        names, signal_limits = self._signals[fid]
+        ref = self._ref
+        for name in names:
+            if ref[name] is None:
                 return "unanchored"
-        for name, value in signals:
-            max_raw, rate_raw = limits.COMMAND_SIGNAL_LIMITS[name]
-            reason = limits.check_command_raw(value, self._ref[name], max_raw, rate_raw)
+        for name, value, (max_raw, rate_raw) in zip(names, values, signal_limits, strict=True):
+            reason = limits.check_command_raw(value, ref[name], max_raw, rate_raw)
             if reason is not None:
-                for n, _ in signals:
-                    self._ref[n] = None  # drop the references: blocked until reset()
+                for n in names:
+                    ref[n] = None  # drop the references: blocked until reset()
                 return reason
-        for name, value in signals:
-            self._ref[name] = value
+        for name, value in zip(names, values, strict=True):
+            ref[name] = value
         seen.add(fid)
         if now is not None:
             self._last_t[fid] = now

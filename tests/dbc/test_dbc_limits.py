@@ -120,3 +120,55 @@ def test_command_raw_equals_cantools_raw_decode(fid: int, data: bytes) -> None:
     msg = can.Message(arbitration_id=fid, is_extended_id=False, data=data)
     expected = message.decode(data, decode_choices=False, scaling=False)
     assert dbc.command_raw(msg) == {k: int(v) for k, v in expected.items()}
+
+
+# --- the hot-path forms (raw values in signal order) against the named-dict forms ----------
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(sorted(dbc.COMMAND_FRAME_IDS | {0x110, 0x7FF})),
+       st.binary(min_size=0, max_size=8), st.booleans(), st.booleans())
+def test_command_values_equal_cantools_raw_decode(fid, data, extended, remote) -> None:
+    """Oracle: cantools' raw decode, in the order of command_signal_names; None exactly
+    where command_raw is None (other IDs, wrong length, extended or remote frames)."""
+    msg = can.Message(arbitration_id=fid, is_extended_id=extended, is_remote_frame=remote,
+                      data=None if remote else data, dlc=len(data))
+    got = dbc.command_values(msg)
+    if dbc.command_raw(msg) is None:
+        assert got is None
+        return
+    message = dbc.database().get_message_by_frame_id(fid)
+    expected = message.decode(bytes(data), decode_choices=False, scaling=False)
+    assert got == tuple(int(expected[n]) for n in dbc.command_signal_names(fid))
+
+
+_RAW = st.integers(-20000, 20000)
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.sampled_from(sorted(dbc.COMMAND_FRAME_IDS)), st.data())
+def test_check_command_values_equals_check_command_frame(fid, data) -> None:
+    """Same verdict as the named-dict check for any values, reference and gap, including
+    values at and one LSB beyond each limit."""
+    names = dbc.command_signal_names(fid)
+    near = [v for n in names for lim in limits.COMMAND_SIGNAL_LIMITS[n]
+            for v in (lim, lim + 1, -lim, -lim - 1)]
+    value = st.one_of(_RAW, st.sampled_from(near))
+    values = tuple(data.draw(value) for _ in names)
+    prev = data.draw(st.none() | st.tuples(*[value for _ in names]))
+    periods = data.draw(st.integers(1, 5))
+    want = limits.check_command_frame(
+        dict(zip(names, values, strict=True)),
+        None if prev is None else dict(zip(names, prev, strict=True)), periods)
+    got = limits.check_command_values(values, prev, limits.command_signal_limits(names),
+                                      periods)
+    assert got == want
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(sorted(dbc.COMMAND_FRAME_IDS)), st.lists(_RAW, min_size=2, max_size=2))
+def test_apply_command_values_equals_apply_command_raw(fid, values) -> None:
+    """The same SI values written to the same wheels as the named-dict form."""
+    names = dbc.command_signal_names(fid)
+    want_t, want_s, got_t, got_s = (np.full(4, 7.0) for _ in range(4))
+    limits.apply_command_raw(dict(zip(names, values, strict=True)), want_t, want_s)
+    limits.apply_command_values(values, limits.command_targets(names), got_t, got_s)
+    assert np.array_equal(got_t, want_t) and np.array_equal(got_s, want_s)
