@@ -29,7 +29,7 @@ from plant import Plant, VehicleParams
 from plant.core import PlantCore
 from plant.fmu.host import FmuPlant
 from sil.rig.config import RunConfig
-from sil.rig.records import RunRecords
+from sil.rig.records import BusLogWriter, RunRecords
 from sil.scenario.metrics import percentiles
 
 
@@ -198,12 +198,11 @@ def run_lockstep(
     gc.freeze()
     t_wall = time.perf_counter()
     first_cycle_unix_s: float | None = None
-    with can.BLFWriter(out / "bus.blf") as blf:
+    with BusLogWriter(out / "bus.blf") as blf:
 
         def log_wire() -> int:
             msgs = logger_bus.drain()
-            for msg in msgs:
-                blf.on_message_received(msg)
+            blf.log(msgs)
             return len(msgs)
 
         try:

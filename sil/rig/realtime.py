@@ -26,6 +26,7 @@ import can
 import dbc
 from faults import FaultPlan, run_foreign
 from sil.rig.config import RunConfig
+from sil.rig.records import BusLogWriter
 from sil.rig.transport import Transport
 
 READY_TIMEOUT_S = 60.0
@@ -171,7 +172,7 @@ def run_processes(
     foreign_thread: threading.Thread | None = None
     foreign_bus: can.BusABC | None = None
     startup_failure: dict | None = None
-    blf = can.BLFWriter(out / "bus.blf")
+    blf = BusLogWriter(out / "bus.blf")
 
     def log_pending() -> None:
         nonlocal frames

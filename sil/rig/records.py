@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import can
 import numpy as np
+from can.io import blf as _blf
 
 from sil.scenario.trace import AFV_VERTICES, WHEEL_NAMES, Trace
 
@@ -39,6 +42,52 @@ _ECU_SCALARS = {
     "solver_iterations": "solver_iterations", "step_us": "ecu_step_us",
 }
 _MODES = {"startup": 1, "normal": 0, "degraded": 1, "safe": 2}
+
+
+# One classic CAN frame as BLFWriter stores it: object header (base + v1) and CAN_MESSAGE.
+_BLF_CAN_OBJECT = struct.Struct("<4sHHLL" "LHHQ" "HBBL8s")
+_BLF_HEADER_SIZE = _blf.OBJ_HEADER_BASE_STRUCT.size + _blf.OBJ_HEADER_V1_STRUCT.size
+if (_BLF_CAN_OBJECT.size != _BLF_HEADER_SIZE + _blf.CAN_MSG_STRUCT.size
+        or _blf.CAN_MSG_STRUCT.size % 4):
+    raise ImportError("python-can's BLF object layout is not the one BusLogWriter packs")
+
+
+class BusLogWriter(can.BLFWriter):
+    """python-can's BLF writer with a one-struct path for classic data and remote frames.
+
+    Writes the same bytes as ``can.BLFWriter`` (tested byte for byte on random frames):
+    the object header and the CAN_MESSAGE record of a frame are packed in one call instead
+    of three, with the writer's own timestamp, buffer and container bookkeeping. Error and
+    CAN FD frames, and frames with a channel set, take the base class's path.
+    """
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if msg.is_error_frame or msg.is_fd or msg.channel is not None:
+            super().on_message_received(msg)
+            return
+        timestamp = msg.timestamp
+        if self.start_timestamp is None:
+            self.start_timestamp = int(timestamp * 1000) / 1000
+        self.stop_timestamp = timestamp
+        ns = int((timestamp - self.start_timestamp) * 1e9)
+        arb_id = msg.arbitration_id | _blf.CAN_MSG_EXT if msg.is_extended_id \
+            else msg.arbitration_id
+        flags = _blf.REMOTE_FLAG if msg.is_remote_frame else 0
+        if not msg.is_rx:
+            flags |= _blf.DIR
+        self._buffer.append(_BLF_CAN_OBJECT.pack(
+            b"LOBJ", _BLF_HEADER_SIZE, 1, _BLF_CAN_OBJECT.size, _blf.CAN_MESSAGE,
+            _blf.TIME_ONE_NANS, 0, 0, ns if ns > 0 else 0,
+            self.channel, flags, msg.dlc, arb_id, bytes(msg.data)))
+        self._buffer_size += _BLF_CAN_OBJECT.size
+        self.object_count += 1
+        if self._buffer_size >= self.max_container_size:
+            self._flush()
+
+    def log(self, msgs: list[can.Message]) -> None:
+        """Log frames in order (what one drain of the logger's bus returned)."""
+        for msg in msgs:
+            self.on_message_received(msg)
 
 
 @dataclass
