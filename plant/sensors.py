@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from dbc.types import Sensors
 
@@ -216,6 +217,51 @@ def _wheel_speed(sub: Any, fail) -> WheelSpeedSpec:
     return spec
 
 
+def _analogue_reference(y_true: np.ndarray, n: np.ndarray, bias: np.ndarray,
+                        drift: np.ndarray, phi: np.ndarray, q: np.ndarray, white: np.ndarray,
+                        quantised: np.ndarray, res_safe: np.ndarray,
+                        advance: bool) -> np.ndarray:
+    """The analogue channels' measurement (module docstring), in numpy: the readable form
+    and the oracle of ``_analogue``. ``n`` holds the drift normals, then the white ones;
+    ``drift`` is advanced in place when ``advance``."""
+    if advance:
+        drift[:] = phi * drift + q * n[:_N]
+    err = bias + drift + white * n[_N:]
+    err[_I_AX] += GRAVITY_MPS2 * err[_I_PITCH]
+    err[_I_AY] -= GRAVITY_MPS2 * err[_I_ROLL]
+    e_h = err[_I_HEADING]
+    err[_I_VX] += e_h * y_true[_I_VY]
+    err[_I_VY] -= e_h * y_true[_I_VX]
+    y = y_true + err
+    return np.where(quantised, np.round(y / res_safe) * res_safe, y)
+
+
+@njit(cache=True)
+def _analogue(y_true: np.ndarray, n: np.ndarray, bias: np.ndarray, drift: np.ndarray,
+              phi: np.ndarray, q: np.ndarray, white: np.ndarray, quantised: np.ndarray,
+              res_safe: np.ndarray, advance: bool) -> np.ndarray:
+    """``_analogue_reference`` element by element, the same operations in the same order
+    (bit-identical, tested): one call instead of a dozen small numpy operations."""
+    m = y_true.size
+    if advance:
+        for i in range(m):
+            drift[i] = phi[i] * drift[i] + q[i] * n[i]
+    err = np.empty(m)
+    for i in range(m):
+        err[i] = bias[i] + drift[i] + white[i] * n[m + i]
+    err[_I_AX] += GRAVITY_MPS2 * err[_I_PITCH]
+    err[_I_AY] -= GRAVITY_MPS2 * err[_I_ROLL]
+    e_h = err[_I_HEADING]
+    vx, vy = y_true[_I_VX], y_true[_I_VY]
+    err[_I_VX] += e_h * vy
+    err[_I_VY] -= e_h * vx
+    y = np.empty(m)
+    for i in range(m):
+        v = y_true[i] + err[i]
+        y[i] = np.rint(v / res_safe[i]) * res_safe[i] if quantised[i] else v
+    return y
+
+
 class SensorModel:
     """The realistic sensors of one run: call :meth:`measure` once per publication.
 
@@ -275,20 +321,13 @@ class SensorModel:
             self._q = self._drift_sigma * np.sqrt(1.0 - self._phi * self._phi)
             self._dt_cached = dt
         n = self._rng.standard_normal(2 * _N)
-        if dt > 0.0:
-            self._drift = self._phi * self._drift + self._q * n[:_N]
-        err = self._bias + self._drift + self._white * n[_N:]
         t = truth
-        err[_I_AX] += GRAVITY_MPS2 * err[_I_PITCH]
-        err[_I_AY] -= GRAVITY_MPS2 * err[_I_ROLL]
-        e_h = err[_I_HEADING]
-        err[_I_VX] += e_h * t.vy_mps
-        err[_I_VY] -= e_h * t.vx_mps
-        y = np.array([t.ax_mps2, t.ay_mps2, t.az_mps2, t.yaw_rate_rad_s, t.roll_rate_rad_s,
-                      t.pitch_rate_rad_s, t.roll_rad, t.pitch_rad, t.heading_rad, t.vx_mps,
-                      t.vy_mps, t.x_m, t.y_m, *t.susp_travel_m, *t.steer_rad, *t.torque_nm,
-                      *t.wheel_load_n]) + err
-        y = np.where(self._quantised, np.round(y / self._res_safe) * self._res_safe, y)
+        y_true = np.array([t.ax_mps2, t.ay_mps2, t.az_mps2, t.yaw_rate_rad_s, t.roll_rate_rad_s,
+                           t.pitch_rate_rad_s, t.roll_rad, t.pitch_rad, t.heading_rad, t.vx_mps,
+                           t.vy_mps, t.x_m, t.y_m, *t.susp_travel_m, *t.steer_rad,
+                           *t.torque_nm, *t.wheel_load_n])
+        y = _analogue(y_true, n, self._bias, self._drift, self._phi, self._q, self._white,
+                      self._quantised, self._res_safe, dt > 0.0)
         omega = self._wheel_speeds(t_s, dt, np.asarray(t.wheel_speed_rad_s, dtype=float))
         v = y.tolist()
         self._t_last = t_s

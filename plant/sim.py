@@ -159,6 +159,34 @@ class Plant:
         return self._state_cache
 
     def _build_state(self) -> PlantState:
+        # One private copy of the state and output vectors; the per-wheel fields are views
+        # of it (the snapshot owns them: later steps never change a built state).
+        s, o = self._s.copy(), self._o.copy()
+        susp = s[L.ZU : L.ZU + 4] - (s[L.HEAVE] + self._corner_y * s[L.ROLL]
+                                     - self._corner_x * s[L.PITCH])
+        steer_act = s[L.STEER_ACT : L.STEER_ACT + 4]
+        motor, brake = s[L.MOTOR : L.MOTOR + 4], s[L.BRAKE : L.BRAKE + 4]
+        state = object.__new__(PlantState)
+        # the fields in declaration order, set at once (what the frozen __init__ does one
+        # by one; tested equal)
+        state.__dict__.update(
+            t=self.t, x=s[L.X], y=s[L.Y], yaw=s[L.YAW], vx=s[L.VX], vy=s[L.VY],
+            yaw_rate=s[L.YAW_RATE], roll=s[L.ROLL], roll_rate=s[L.ROLL_RATE],
+            pitch=s[L.PITCH], pitch_rate=s[L.PITCH_RATE], heave=s[L.HEAVE],
+            heave_rate=s[L.HEAVE_RATE], ax=o[L.O_AX], ay=o[L.O_AY], az=o[L.O_AZ],
+            fz=o[L.O_FZ : L.O_FZ + 4], fx=o[L.O_FX : L.O_FX + 4], fy=o[L.O_FY : L.O_FY + 4],
+            slip_ratio=o[L.O_KAPPA : L.O_KAPPA + 4], slip_angle=o[L.O_ALPHA : L.O_ALPHA + 4],
+            slip_ratio_tire=o[L.O_KAPPA_T : L.O_KAPPA_T + 4],
+            slip_angle_tire=o[L.O_ALPHA_T : L.O_ALPHA_T + 4],
+            wheel_speed=s[L.OMEGA : L.OMEGA + 4], steer=steer_act + self._bump_gain * susp,
+            steer_actuator=steer_act, susp_travel=susp, torque=motor + brake,
+            motor_torque=motor, brake_torque=brake, unsprung_z=s[L.ZU : L.ZU + 4],
+        )
+        return state
+
+    def _build_state_reference(self) -> PlantState:
+        """The same snapshot field by field through the dataclass (the oracle of
+        ``_build_state``)."""
         s, o = self._s, self._o
         q = lambda i: s[i : i + 4].copy()  # noqa: E731
         w = lambda i: o[i : i + 4].copy()  # noqa: E731

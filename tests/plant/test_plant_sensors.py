@@ -368,3 +368,49 @@ def test_presets_name_their_parts() -> None:
         for group in (*GROUPS, "wheel_speed"):
             assert getattr(spec, group).part, (name, group)
         assert spec.wheel_speed.teeth == 48 and spec.wheel_speed.method == "period"
+
+
+# --- the compiled hot paths against their readable forms ------------------------------------
+def test_analogue_kernel_is_bit_identical_to_numpy_reference() -> None:
+    """Oracle: ``_analogue_reference`` (the numpy form of the module docstring's model) on
+    the preset's channel parameters, random truths and normals, with and without drift
+    advance: the same bits, and the drift state advanced alike."""
+    from plant.sensors import _N, _analogue, _analogue_reference
+
+    model = SensorModel(SPEC, seed=5)
+    model.measure(0.0, Sensors())
+    model.measure(DT, Sensors())  # phi and q of a 10 ms step
+    rng = np.random.default_rng(11)
+    drift_ref = rng.standard_normal(_N)
+    drift_fast = drift_ref.copy()
+    for k in range(300):
+        y_true = rng.standard_normal(_N) * rng.choice([1e-3, 1.0, 30.0, 5e3])
+        n = rng.standard_normal(2 * _N)
+        advance = k % 7 != 0
+        args = (model._bias, None, model._phi, model._q, model._white, model._quantised,
+                model._res_safe, advance)
+        want = _analogue_reference(y_true, n, *args[:1], drift_ref, *args[2:])
+        got = _analogue(y_true, n, *args[:1], drift_fast, *args[2:])
+        assert got.tobytes() == want.tobytes()
+        assert drift_fast.tobytes() == drift_ref.tobytes()
+
+
+def test_plant_state_snapshot_equals_dataclass_construction() -> None:
+    """``Plant._build_state`` (one copy, views) equals the field-by-field dataclass build,
+    value for value and type for type, along a manoeuvre; a snapshot never changes after
+    later steps."""
+    plant = Plant(VehicleParams.load("default"), vx0=20.0)
+    old = None
+    for k in range(40):
+        plant.command(torque_nm=[80.0 * math.sin(k / 5)] * 4,
+                      steer_rad=[0.03 * math.sin(k / 7), 0.03 * math.sin(k / 7), 0.0, 0.0])
+        plant.advance(0.01)
+        fast, ref = plant._build_state(), plant._build_state_reference()
+        assert [f.name for f in fields(fast)] == list(vars(fast))
+        for f in fields(ref):
+            a, b = getattr(fast, f.name), getattr(ref, f.name)
+            assert type(a) is type(b), f.name
+            assert np.asarray(a).tobytes() == np.asarray(b).tobytes(), f.name
+        if old is not None:
+            assert old[1].tobytes() == old[0].wheel_speed.tobytes()
+        old = (fast, fast.wheel_speed.copy())
