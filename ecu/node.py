@@ -225,8 +225,8 @@ def cycle_row(result: CycleResult, t_release_s: float, t_sent_s: float, overran:
     if result.output is not None:
         row.update(diagnostics_row(result.output.diagnostics))
     if result.commands is not None:
-        row["torque_cmd_nm"] = [float(v) for v in result.commands.torque_nm]
-        row["steer_cmd_rad"] = [float(v) for v in result.commands.steer_rad]
+        row["torque_cmd_nm"] = np.asarray(result.commands.torque_nm, dtype=float).tolist()
+        row["steer_cmd_rad"] = np.asarray(result.commands.steer_rad, dtype=float).tolist()
     return row
 
 

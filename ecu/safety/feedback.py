@@ -48,6 +48,7 @@ from dataclasses import dataclass
 
 import can
 import numpy as np
+from numba import njit
 
 import dbc
 from dbc.codec import command_specs
@@ -62,6 +63,38 @@ class FeedbackConfig:
     degraded_after_cycles: int = 3
     safe_after_cycles: int = 10
     echo_depth: int = 8  # own frames remembered per command ID
+
+
+@njit(cache=True)
+def _max_excess(ring: np.ndarray, rows: int, measured: np.ndarray) -> float:
+    """Largest distance of ``measured`` outside the per-wheel hull (min..max) of the first
+    ``rows`` rows of ``ring``, 0 inside; NaN when any operand is NaN (as numpy's
+    minimum/maximum propagate it). The loop form of ``CommandFeedbackMonitor._excess``
+    followed by ``max()`` (tested equal)."""
+    worst = 0.0
+    nan = False
+    for w in range(ring.shape[1]):
+        lo = ring[0, w]
+        hi = lo
+        for r in range(1, rows):
+            v = ring[r, w]
+            if v != v:
+                nan = True
+            elif v < lo:
+                lo = v
+            elif v > hi:
+                hi = v
+        if lo != lo:
+            nan = True
+        m = measured[w]
+        below = lo - m
+        above = m - hi
+        if below != below or above != above:
+            nan = True
+        e = below if below > above else above
+        if e > worst:
+            worst = e
+    return np.nan if nan else worst
 
 
 OK, SUSPECT, FAULT = 0, 1, 2
@@ -100,6 +133,8 @@ class CommandFeedbackMonitor:
         self._k += 1
 
     def _excess(self, ring: np.ndarray, measured: np.ndarray) -> np.ndarray:
+        """Per wheel, how far ``measured`` lies outside the hull of the commands in the
+        window (the readable form; ``check`` uses its compiled maximum, ``_max_excess``)."""
         rows = ring[: min(self._k, len(ring))] if self._k else ring[:1]
         lo, hi = rows.min(axis=0), rows.max(axis=0)
         return np.maximum(np.maximum(lo - measured, measured - hi), 0.0)
@@ -107,9 +142,9 @@ class CommandFeedbackMonitor:
     def check(self, torque_nm: np.ndarray, steer_rad: np.ndarray, now: float) -> int:
         """Judge one cycle's reported actuator values; returns OK, SUSPECT or FAULT."""
         cfg = self.config
-        t_ex = self._excess(self._torque, np.asarray(torque_nm, dtype=float))
-        s_ex = self._excess(self._steer, np.asarray(steer_rad, dtype=float))
-        t_max, s_max = float(t_ex.max()), float(s_ex.max())
+        rows = min(self._k, len(self._torque)) if self._k else 1
+        t_max = _max_excess(self._torque, rows, np.asarray(torque_nm, dtype=float))
+        s_max = _max_excess(self._steer, rows, np.asarray(steer_rad, dtype=float))
         self.max_torque_excess_nm = max(self.max_torque_excess_nm, t_max)
         self.max_steer_excess_rad = max(self.max_steer_excess_rad, s_max)
         # not (x <= tol) so a NaN report counts as a mismatch

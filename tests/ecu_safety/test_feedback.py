@@ -166,3 +166,23 @@ def test_modes_feedback_degraded_then_safe_and_recovery_needs_agreement() -> Non
     for _ in range(99):
         assert m.update(True, False, OK) is Mode.SAFE
     assert m.update(True, False, OK) is Mode.NORMAL
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 50), st.data())
+def test_compiled_excess_equals_numpy_hull(rows: int, data) -> None:
+    """Oracle: the numpy hull excess (``_excess``, then ``max``) for any window, values
+    inside, outside and exactly on the hull, and NaN or infinite reports."""
+    from ecu.safety.feedback import _max_excess
+
+    value = st.floats(-2000, 2000) | st.sampled_from([0.0, 100.0, -100.0])
+    rare_nan = st.floats(-2000, 2000) | st.just(math.nan) if data.draw(st.booleans()) else value
+    ring = np.array([[data.draw(value if r % 7 else rare_nan) for _ in range(4)]
+                     for r in range(50)])
+    measured = np.array([data.draw(value | st.sampled_from(
+        [float(ring[0, 0]), math.nan, math.inf, -math.inf])) for _ in range(4)])
+    mon = CommandFeedbackMonitor()
+    mon._k = rows
+    want = float(mon._excess(ring, measured).max())
+    got = _max_excess(ring, rows, measured)
+    assert (math.isnan(got) and math.isnan(want)) or got == want
