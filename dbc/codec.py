@@ -506,26 +506,36 @@ def _decode_reference(spec: FrameSpec, word: int) -> tuple[float, ...] | None:
 
 
 def _decoder_source(spec: FrameSpec) -> str:
-    """Python source of one message's decoder, ``_decode_reference`` unrolled with the
-    message's constants in it (tested equal to it)."""
-    lines = [f"def decode_{spec.name}(word):"]
+    """Python source of one message's frame check and decoder: E2E CRC over bytes
+    1..n-1 (unrolled, the message's Data ID register in it), the alive counter's invalid
+    value, then ``_decode_reference`` unrolled. Returns ``(counter, values)``, or the
+    reject reason ("crc", "counter", "range"); the caller has checked ID and length."""
+    lines = [f"def decode_{spec.name}(data):"]
+    crc = str(spec.crc_register)
+    for b in range(1, spec.length):
+        lines.append(f"    c = STEP[{crc} ^ data[{b}]]")
+        crc = "c"
+    lines += [f"    if {crc} ^ XOR_OUT != data[0]:", "        return 'crc'",
+              "    counter = data[1] & 15", f"    if counter == {COUNTER_INVALID}:",
+              "        return 'counter'", "    word = int.from_bytes(data, 'little')"]
     names = []
     for i, sig in enumerate(spec.signals):
         r, v = f"r{i}", f"v{i}"
         lines.append(f"    {r} = (word >> {sig.start}) & {(1 << sig.length) - 1}")
         if sig.signed:
             lines += [f"    if {r} >> {sig.length - 1}:", f"        {r} -= {1 << sig.length}"]
-        lines += [f"    if {r} < {sig.raw_min} or {r} > {sig.raw_max}:", "        return None"]
+        lines += [f"    if {r} < {sig.raw_min} or {r} > {sig.raw_max}:", "        return 'range'"]
         val = f"{r} * {sig.scale!r} + {sig.offset!r}"
         lines.append(f"    {v} = ({val}) * {_RAD_PER_DEG!r}" if sig.degrees else f"    {v} = {val}")
         names.append(v)
-    lines.append(f"    return ({', '.join(names)},)")
+    lines.append(f"    return counter, ({', '.join(names)},)")
     return "\n".join(lines) + "\n"
 
 
 @cache
-def _frame_decoder(name: str) -> Callable[[int], tuple[float, ...] | None]:
-    """The compiled decoder of message ``name``: ``word -> values | None``."""
+def _frame_decoder(name: str) -> Callable[[bytes | bytearray], tuple[int, tuple] | str]:
+    """The compiled check and decoder of message ``name``: ``data -> (counter, values)``
+    or a reject reason."""
     return _compile(_decoder_source(spec_by_name(name)), f"decode_{name}")
 
 
@@ -610,18 +620,10 @@ class _Receiver:
         data = msg.data
         if len(data) != spec.length or msg.dlc != spec.length:
             return self._reject("length")
-        step = CRC_STEP
-        c = spec.crc_register
-        for b in data[1:]:
-            c = step[c ^ b]
-        if c ^ CRC_XOR_OUT != data[0]:
-            return self._reject("crc")
-        counter = data[1] & 0x0F
-        if counter == COUNTER_INVALID:
-            return self._reject("counter")
-        values = decode(int.from_bytes(data, "little"))
-        if values is None:
-            return self._reject("range")
+        decoded = decode(data)
+        if decoded.__class__ is str:
+            return self._reject(decoded)
+        counter, values = decoded
         t = self._clock() if now is None else now
         timeout_s = spec.timeout_s
         if slot.t_last is not None and t - slot.t_last > timeout_s and not slot.stale_counted:

@@ -41,12 +41,15 @@ class Mode(Enum):
     @property
     def bus_value(self) -> EcuMode:
         """The value sent in the status frame (STARTUP is reported as DEGRADED)."""
-        return {
-            Mode.STARTUP: EcuMode.DEGRADED,
-            Mode.NORMAL: EcuMode.NORMAL,
-            Mode.DEGRADED: EcuMode.DEGRADED,
-            Mode.SAFE: EcuMode.SAFE,
-        }[self]
+        return _BUS_VALUE[self]
+
+
+_BUS_VALUE = {
+    Mode.STARTUP: EcuMode.DEGRADED,
+    Mode.NORMAL: EcuMode.NORMAL,
+    Mode.DEGRADED: EcuMode.DEGRADED,
+    Mode.SAFE: EcuMode.SAFE,
+}
 
 
 @dataclass(frozen=True)

@@ -88,27 +88,63 @@ def frame_word(draw):
 
 
 @settings(max_examples=500, deadline=None)
-@given(frame_word())
-def test_compiled_decoder_equals_reference_and_cantools(case) -> None:
-    """Bit-identical to the readable decoder (None exactly when a raw value is outside the
-    DBC range), and equal to cantools' scaled decode of the same bytes."""
+@given(frame_word(), st.booleans())
+def test_compiled_decoder_equals_reference_and_cantools(case, good_crc) -> None:
+    """Oracles: crccheck's CRC over Data ID + payload for the "crc" verdict; the readable
+    decoder (bit-identical values, "range" exactly when it gives None); cantools' scaled
+    decode of the same bytes for the values."""
     import math
+
+    from crccheck.crc import Crc8SaeJ1850
 
     from dbc.codec import _decode_reference, _frame_decoder
 
     spec, word = case
-    got = _frame_decoder(spec.name)(word)
+    data = bytearray(word.to_bytes(spec.length, "little"))
+    crc = Crc8SaeJ1850.calc(bytes((spec.data_id & 0xFF, spec.data_id >> 8)) + data[1:])
+    if good_crc:
+        data[0] = crc
+    word = int.from_bytes(data, "little")
+    got = _frame_decoder(spec.name)(data)
+    if data[0] != crc:
+        assert got == "crc"
+        return
+    if data[1] & 0x0F == 15:
+        assert got == "counter"
+        return
     want = _decode_reference(spec, word)
-    assert got == want
-    data = word.to_bytes(spec.length, "little")
-    raw = spec.message.decode(data, decode_choices=False, scaling=False)
-    in_range = all(s.raw_min <= raw[s.name] <= s.raw_max for s in spec.signals)
-    assert (got is not None) == in_range
-    if got is not None:
-        scaled = spec.message.decode(data, decode_choices=False, scaling=True)
-        for sig, v in zip(spec.signals, got, strict=True):
-            ref = math.radians(scaled[sig.name]) if sig.degrees else scaled[sig.name]
-            assert math.isclose(v, ref, rel_tol=1e-12, abs_tol=1e-12), sig.name
+    if want is None:
+        assert got == "range"
+        return
+    assert got == (data[1] & 0x0F, want)
+    raw = spec.message.decode(bytes(data), decode_choices=False, scaling=False)
+    assert all(s.raw_min <= raw[s.name] <= s.raw_max for s in spec.signals)
+    scaled = spec.message.decode(bytes(data), decode_choices=False, scaling=True)
+    for sig, v in zip(spec.signals, got[1], strict=True):
+        ref = math.radians(scaled[sig.name]) if sig.degrees else scaled[sig.name]
+        assert math.isclose(v, ref, rel_tol=1e-12, abs_tol=1e-12), sig.name
+
+
+def test_decode_reference_flags_out_of_range_raw() -> None:
+    """The reference decoder accepts each signal's raw values at the DBC range limits and
+    gives None one LSB beyond them, where the signal's bits can hold that value (oracle:
+    the DBC [min|max])."""
+    from dbc.codec import _decode_reference
+
+    for spec in SPECS:
+        for k, sig in enumerate(spec.signals):
+            lo_bits = -(1 << (sig.length - 1)) if sig.signed else 0
+            hi_bits = (1 << (sig.length - 1)) - 1 if sig.signed else (1 << sig.length) - 1
+            cases = [(sig.raw_min, True), (sig.raw_max, True), (sig.raw_min - 1, False),
+                     (sig.raw_max + 1, False)]
+            for raw, inside in cases:
+                if not lo_bits <= raw <= hi_bits:
+                    continue
+                word = 0
+                for j, other in enumerate(spec.signals):
+                    r = raw if j == k else other.raw_min
+                    word |= (r & ((1 << other.length) - 1)) << other.start
+                assert (_decode_reference(spec, word) is not None) == inside, (sig.name, raw)
 
 
 @settings(max_examples=100, deadline=None)
