@@ -32,6 +32,8 @@ from sil.rig.config import RunConfig
 from sil.rig.records import BusLogWriter, RunRecords
 from sil.scenario.metrics import percentiles
 
+GC_PERIODS = 100  # lockstep cycles between two young-generation collections
+
 
 class _SingleThreadQueue(collections.deque):
     """The part of ``queue.Queue`` the virtual bus uses, without locks (lockstep is one
@@ -192,10 +194,16 @@ def run_lockstep(
             send(foreign_bus, frame, frame.timestamp)
 
     n_cycles = round(duration_s / period_s)
-    # The heap built so far (modules, maneuver, solver, JIT kernels) is left out of the
-    # collector's passes for the loop: a full pass over it costs tens of milliseconds and
-    # finds nothing; the young objects of the loop are still collected as usual.
+    # Garbage collection as in the real-time ECU (ecu.rt): the heap built so far (modules,
+    # maneuver, solver, JIT kernels) is frozen out of the collector's reach, automatic
+    # passes are off, and the young generation is collected once per GC_PERIODS cycles.
+    # The loop makes no reference cycles of its own (its rows are kept, the rest is freed
+    # by reference counting), so the automatic older-generation passes over the growing
+    # rows (tens of milliseconds per DLC) found nothing; a cycle made anyway (a fault
+    # path) is still collected within GC_PERIODS cycles.
+    gc_enabled = gc.isenabled()
     gc.freeze()
+    gc.disable()
     t_wall = time.perf_counter()
     first_cycle_unix_s: float | None = None
     with BusLogWriter(out / "bus.blf") as blf:
@@ -209,6 +217,8 @@ def run_lockstep(
             for k in range(n_cycles + 1):
                 if stop is not None and stop():
                     break
+                if k % GC_PERIODS == GC_PERIODS - 1:
+                    gc.collect(0)
                 t_k = k * period_s
                 clock.t = t_k
                 sensor_frames = plant_core.publish(t_k)  # the car keeps rolling after a kill
@@ -249,6 +259,8 @@ def run_lockstep(
                 plant_core.integrate_to(t_k + period_s)
         finally:
             gc.unfreeze()
+            if gc_enabled:
+                gc.enable()
             close = getattr(plant, "close", None)
             if close is not None:
                 close()
