@@ -262,6 +262,59 @@ def _analogue(y_true: np.ndarray, n: np.ndarray, bias: np.ndarray, drift: np.nda
     return y
 
 
+@njit(cache=True)
+def _stamp(t: float, resolution_s: float) -> float:
+    return math.floor(t / resolution_s + 1e-9) * resolution_s if resolution_s > 0.0 else t
+
+
+@njit(cache=True)
+def _encoder_step(angle: np.ndarray, omega_last: np.ndarray, omega: np.ndarray,
+                  out: np.ndarray, edge_index: np.ndarray, edge_time: np.ndarray,
+                  ref_index: np.ndarray, ref_time: np.ndarray, tooth_error: np.ndarray,
+                  pitch: float, count_method: bool, window_s: float, resolution_s: float,
+                  t_s: float, dt: float) -> None:
+    """One window (dt > 0) of the four wheel-speed sensors and their evaluation, state
+    updated in place: ``SensorModel._wheel_speeds_reference`` after its first sample, the
+    same operations in the same order (tested bit-identical)."""
+    z = tooth_error.shape[1]
+    t0 = t_s - dt
+    for w in range(4):
+        a0 = angle[w]
+        a1 = a0 + 0.5 * (omega_last[w] + omega[w]) * dt
+        angle[w] = a1
+        j = j0 = edge_index[w]
+        crossed = j
+        if a1 > a0:  # forward: edges j+1, j+2, ... up to a1
+            while (j + 1) * pitch + tooth_error[w, (j + 1) % z] <= a1:
+                j += 1
+            crossed = j
+        elif a1 < a0:  # backward: edges j, j-1, ...
+            while j * pitch + tooth_error[w, j % z] > a1:
+                j -= 1
+            crossed = j + 1
+        count = j - j0
+        if count:
+            ang = crossed * pitch + tooth_error[w, crossed % z]
+            edge_time[w] = _stamp(t0 + dt * (ang - a0) / (a1 - a0), resolution_s)
+            edge_index[w] = j
+        if count_method:
+            out[w] = count * pitch / window_s
+            continue
+        t_ref = ref_time[w]
+        if count:
+            t_new = edge_time[w]
+            if t_ref == t_ref and t_new > t_ref:
+                out[w] = (j - ref_index[w]) * pitch / (t_new - t_ref)
+            ref_index[w] = j
+            ref_time[w] = t_new
+        elif t_ref == t_ref:
+            cap = pitch / max(t_s - t_ref, 1e-9)
+            if abs(out[w]) > cap:
+                out[w] = math.copysign(cap, out[w])
+        elif out[w] != 0.0:
+            out[w] = 0.0
+
+
 class SensorModel:
     """The realistic sensors of one run: call :meth:`measure` once per publication.
 
@@ -299,16 +352,16 @@ class SensorModel:
             (4, ws.teeth))
         self._errs = self._tooth_error.tolist()  # per wheel, per tooth [rad]
         self._t_last: float | None = None
-        # per wheel, plain floats (the hot path): accumulated angle, starting half a pitch
-        # past edge 0; last true speed; reported speed; last edge passed (index, timer
-        # stamp); last reported edge (index, stamp)
-        self._angle = [0.5 * self._pitch] * 4
-        self._omega_last = [0.0] * 4
-        self._omega_out = [0.0] * 4
-        self._edge_index = [0] * 4
-        self._edge_time = [math.nan] * 4
-        self._ref_index = [0] * 4
-        self._ref_time = [math.nan] * 4
+        # per wheel (arrays the encoder kernel updates in place): accumulated angle,
+        # starting half a pitch past edge 0; last true speed; reported speed; last edge
+        # passed (index, timer stamp); last reported edge (index, stamp)
+        self._angle = np.full(4, 0.5 * self._pitch)
+        self._omega_last = np.zeros(4)
+        self._omega_out = np.zeros(4)
+        self._edge_index = np.zeros(4, dtype=np.int64)
+        self._edge_time = np.full(4, math.nan)
+        self._ref_index = np.zeros(4, dtype=np.int64)
+        self._ref_time = np.full(4, math.nan)
 
     # ---- one publication ----
     def measure(self, t_s: float, truth: Sensors) -> Sensors:
@@ -348,6 +401,20 @@ class SensorModel:
         return j * self._pitch + self._errs[wheel][j % self.spec.wheel_speed.teeth]
 
     def _wheel_speeds(self, t_s: float, dt: float, omega_true: np.ndarray) -> np.ndarray:
+        if self._t_last is None or dt <= 0.0:
+            return self._wheel_speeds_reference(t_s, dt, omega_true)
+        ws = self.spec.wheel_speed
+        om = np.array(omega_true, dtype=np.float64)
+        _encoder_step(self._angle, self._omega_last, om, self._omega_out, self._edge_index,
+                      self._edge_time, self._ref_index, self._ref_time, self._tooth_error,
+                      self._pitch, ws.method == "count", ws.window_s, ws.timer_resolution_s,
+                      t_s, dt)
+        self._omega_last[:] = om
+        return self._omega_out.copy()
+
+    def _wheel_speeds_reference(self, t_s: float, dt: float, omega_true: np.ndarray) -> np.ndarray:
+        """The encoder and its evaluation wheel by wheel in Python (the readable form and
+        the oracle of the kernel ``_wheel_speeds`` uses after the first sample)."""
         ws = self.spec.wheel_speed
         out = self._omega_out
         om = [float(v) for v in omega_true]
@@ -361,7 +428,7 @@ class SensorModel:
                     edge = self._edge_angle(w, 0 if om[w] > 0.0 else 1)
                     back = (self._angle[w] - edge) / om[w]
                     self._ref_time[w] = self._edge_time[w] = self._stamp(t_s - back)
-            self._omega_last = om
+            self._omega_last[:] = om
             return np.array(out)
         if dt <= 0.0:
             return np.array(out)
@@ -402,5 +469,5 @@ class SensorModel:
                     out[w] = math.copysign(cap, out[w])
             elif out[w] != 0.0:
                 out[w] = 0.0
-        self._omega_last = om
+        self._omega_last[:] = om
         return np.array(out)

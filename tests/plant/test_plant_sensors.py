@@ -414,3 +414,33 @@ def test_plant_state_snapshot_equals_dataclass_construction() -> None:
         if old is not None:
             assert old[1].tobytes() == old[0].wheel_speed.tobytes()
         old = (fast, fast.wheel_speed.copy())
+
+
+@pytest.mark.parametrize("method", ["period", "count"])
+def test_encoder_kernel_is_bit_identical_to_python_reference(method: str) -> None:
+    """Oracle: ``_wheel_speeds_reference`` (the encoder wheel by wheel in Python) run side by
+    side on the same seed: wheels accelerating, braking to a stop, standing and reversing,
+    with the preset's tooth-pitch errors and capture-timer resolution."""
+    spec = replace(SPEC, wheel_speed=replace(SPEC.wheel_speed, method=method))
+    fast, ref = SensorModel(spec, seed=9), SensorModel(spec, seed=9)
+    rng = np.random.default_rng(4)
+    omega = np.array([60.0, 60.0, 60.0, 60.0])
+    for k in range(1500):
+        phase = (k // 150) % 4
+        if phase == 0:
+            omega = omega + rng.normal(0.0, 2.0, 4)
+        elif phase == 1:
+            omega = np.maximum(omega - 3.0, 0.0)
+        elif phase == 2:
+            omega = np.where(rng.random(4) < 0.5, 0.0, rng.normal(0.0, 0.3, 4))
+        else:
+            omega = omega - 0.4
+        t = k * DT
+        dt = 0.0 if k == 0 else DT
+        got = fast._wheel_speeds(t, dt, omega)
+        want = ref._wheel_speeds_reference(t, dt, omega)
+        fast._t_last = ref._t_last = t
+        assert got.tobytes() == want.tobytes(), k
+    for name in ("_angle", "_omega_last", "_edge_index", "_edge_time", "_ref_index",
+                 "_ref_time"):
+        assert getattr(fast, name).tobytes() == getattr(ref, name).tobytes(), name
