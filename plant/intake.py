@@ -25,6 +25,7 @@ import numpy as np
 
 import dbc
 from dbc import limits
+from dbc.codec import command_values
 
 
 class CommandIntake:
@@ -45,6 +46,8 @@ class CommandIntake:
             for fid in dbc.COMMAND_FRAME_IDS
         }
         self._last_t: dict[int, float] = {}
+        self._judging: tuple[float, tuple[tuple[int, int], ...]] = (0.0, ())
+        self._judged: tuple[int, ...] = ()
         self.torque_nm = np.zeros(4)  # demands as last accepted, per wheel
         self.steer_rad = np.zeros(4)
         self.last_valid_s: float | None = None
@@ -66,12 +69,11 @@ class CommandIntake:
         if signals is None:
             return False
         now = self.clock()
-        judged: list[tuple[int, ...]] = []
-        if not self.receiver.feed(msg, now=now, veto=lambda m: self._judge(m, now, judged)
-                                  ).accepted:
+        self._judging = (now, signals[0])
+        if not self.receiver.feed(msg, now=now, veto=self._judge).accepted:
             return False
         fid = msg.arbitration_id
-        raw = judged[0]
+        raw = self._judged
         self._last_raw[fid] = raw
         self._last_t[fid] = now
         limits.apply_command_values(raw, signals[1], self.torque_nm, self.steer_rad)
@@ -80,20 +82,22 @@ class CommandIntake:
         self.commands_applied += 1
         return True
 
-    def _judge(self, msg: can.Message, now: float, out: list[tuple[int, ...]]) -> str | None:
-        """The limit verdict on an E2E-valid frame (None: within limits); changes nothing
-        but the violation count. The decoded raw values are handed back in ``out``."""
-        raw = dbc.command_values(msg)
+    def _judge(self, msg: can.Message) -> str | None:
+        """The limit verdict on an E2E-valid frame (None: within limits) at the time and
+        with the limits ``feed`` set in ``_judging``; changes nothing but the violation
+        count. The decoded raw values are left in ``_judged``."""
+        raw = command_values(msg)
         if raw is None:
             return "undecodable"
+        now, signal_limits = self._judging
         fid = msg.arbitration_id
         periods = limits.periods_between(now - self._last_t.get(fid, now))
-        reason = limits.check_command_values(raw, self._last_raw.get(fid),
-                                             self._signals[fid][0], periods)
+        reason = limits.check_command_values(raw, self._last_raw.get(fid), signal_limits,
+                                             periods)
         if reason is not None:
             self.limit_violations[reason] += 1
             return reason
-        out.append(raw)
+        self._judged = raw
         return None
 
     def demands(
