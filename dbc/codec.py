@@ -44,11 +44,11 @@ import can
 import cantools
 import numpy as np
 
-from dbc.e2e import (
-    COUNTER_INVALID,
+from dbc.e2e import (  # COUNTER_INVALID and the CRC table: used by the compiled functions
+    COUNTER_INVALID,  # noqa: F401
     COUNTER_MODULO,
-    CRC_STEP,
-    CRC_XOR_OUT,
+    CRC_STEP,  # noqa: F401
+    CRC_XOR_OUT,  # noqa: F401
     crc8_from_register,
     data_id_register,
 )
@@ -306,11 +306,11 @@ def _encoder_source(spec: FrameSpec, saturate: bool) -> str:
         lines.append(f"    {x} = value.{sig.field}{item}")
         wrap = _WRAP_FIELDS.get(sig.field)
         if isinstance(wrap, float):
-            lines.append(f"    {x} = remainder({x}, {wrap!r})")
+            lines.append(f"    {x} = _remainder({x}, {wrap!r})")
         elif wrap is not None:
             lines.append(f"    {x} = int({x}) % {wrap!r}")
         lines += [f"    {v} = float({x})",
-                  f"    if not isfinite({v}):",
+                  f"    if not _isfinite({v}):",
                   f"        raise ValueError(f'{sig.name}: non-finite value {{{v}!r}} is never "
                   "encoded')"]
         if sig.degrees:
@@ -334,21 +334,25 @@ def _encoder_source(spec: FrameSpec, saturate: bool) -> str:
     lines.append(f"    data = bytearray(word.to_bytes({spec.length}, 'little'))")
     crc = str(spec.crc_register)
     for b in range(1, spec.length):
-        lines.append(f"    c = STEP[{crc} ^ data[{b}]]")
+        lines.append(f"    c = CRC_STEP[{crc} ^ data[{b}]]")
         crc = "c"
-    lines += [f"    data[0] = {crc} ^ XOR_OUT",
-              f"    return Message(arbitration_id={spec.frame_id}, data=data, "
+    lines += [f"    data[0] = {crc} ^ CRC_XOR_OUT",
+              f"    return _Message(arbitration_id={spec.frame_id}, data=data, "
               f"is_extended_id=False, dlc={spec.length})"]
     return "\n".join(lines) + "\n"
 
 
+# Names the compiled functions use, looked up in this module at call time (so a test
+# that patches e.g. COUNTER_INVALID patches the compiled receivers too).
+_isfinite = math.isfinite
+_remainder = math.remainder
+_Message = can.Message
+
+
 def _compile(source: str, name: str) -> Callable[..., Any]:
-    namespace: dict[str, Any] = {
-        "remainder": math.remainder, "isfinite": math.isfinite, "STEP": CRC_STEP,
-        "XOR_OUT": CRC_XOR_OUT, "Message": can.Message, "np": np, "Sensors": Sensors,
-        "Commands": Commands,
-    }
-    exec(compile(source, f"<dbc.codec {name}>", "exec"), namespace)
+    """Compile generated source; its functions' globals are this module's."""
+    namespace: dict[str, Any] = {}
+    exec(compile(source, f"<dbc.codec {name}>", "exec"), globals(), namespace)
     return namespace[name]
 
 
@@ -513,10 +517,10 @@ def _decoder_source(spec: FrameSpec) -> str:
     lines = [f"def decode_{spec.name}(data):"]
     crc = str(spec.crc_register)
     for b in range(1, spec.length):
-        lines.append(f"    c = STEP[{crc} ^ data[{b}]]")
+        lines.append(f"    c = CRC_STEP[{crc} ^ data[{b}]]")
         crc = "c"
-    lines += [f"    if {crc} ^ XOR_OUT != data[0]:", "        return 'crc'",
-              "    counter = data[1] & 15", f"    if counter == {COUNTER_INVALID}:",
+    lines += [f"    if {crc} ^ CRC_XOR_OUT != data[0]:", "        return 'crc'",
+              "    counter = data[1] & 15", "    if counter == COUNTER_INVALID:",
               "        return 'counter'", "    word = int.from_bytes(data, 'little')"]
     names = []
     for i, sig in enumerate(spec.signals):

@@ -11,8 +11,8 @@ what it returns. Per command frame, on its raw CAN integers (``dbc.command_value
    default) after the last allowed frame of that ID is blocked ("too_often");
 3. a reference exists for each of its actuators, else blocked ("unanchored");
 4. magnitude and rate of every actuator signal against the last frame this monitor allowed
-   for that actuator (``dbc.limits.check_command_raw``): the limit passes, one LSB more is
-   blocked ("magnitude" / "rate").
+   for that actuator (``dbc.limits.check_command_values``, the per-frame form of
+   ``check_command_raw``): the limit passes, one LSB more is blocked ("magnitude" / "rate").
 
 Reference reset: a magnitude or rate violation drops the references of the actuators of
 that frame; their frames are then blocked ("unanchored") until ``reset(torque_nm,
@@ -100,15 +100,16 @@ class SafetyMonitor:
                 return "too_often"
         names, signal_limits = self._signals[fid]
         ref = self._ref
-        for name in names:
-            if ref[name] is None:
-                return "unanchored"
-        for name, value, (max_raw, rate_raw) in zip(names, values, signal_limits, strict=True):
-            reason = limits.check_command_raw(value, ref[name], max_raw, rate_raw)
-            if reason is not None:
-                for n in names:
-                    ref[n] = None  # drop the references: blocked until reset()
-                return reason
+        prev = [ref[n] for n in names]
+        if None in prev:
+            return "unanchored"
+        # magnitude, then rate against the references, signal by signal (the rule of
+        # limits.check_command_raw, in the frame's signal order)
+        reason = limits.check_command_values(values, prev, signal_limits)
+        if reason is not None:
+            for n in names:
+                ref[n] = None  # drop the references: blocked until reset()
+            return reason
         for name, value in zip(names, values, strict=True):
             ref[name] = value
         seen.add(fid)
