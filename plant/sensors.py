@@ -375,10 +375,14 @@ class SensorModel:
             self._dt_cached = dt
         n = self._rng.standard_normal(2 * _N)
         t = truth
-        y_true = np.array([t.ax_mps2, t.ay_mps2, t.az_mps2, t.yaw_rate_rad_s, t.roll_rate_rad_s,
-                           t.pitch_rate_rad_s, t.roll_rad, t.pitch_rad, t.heading_rad, t.vx_mps,
-                           t.vy_mps, t.x_m, t.y_m, *t.susp_travel_m, *t.steer_rad,
-                           *t.torque_nm, *t.wheel_load_n])
+        y_true = np.empty(_N)  # the truth in the channel order of _SCALARS, _ARRAYS
+        y_true[:13] = (t.ax_mps2, t.ay_mps2, t.az_mps2, t.yaw_rate_rad_s, t.roll_rate_rad_s,
+                       t.pitch_rate_rad_s, t.roll_rad, t.pitch_rad, t.heading_rad, t.vx_mps,
+                       t.vy_mps, t.x_m, t.y_m)
+        y_true[13:17] = t.susp_travel_m
+        y_true[17:21] = t.steer_rad
+        y_true[21:25] = t.torque_nm
+        y_true[25:29] = t.wheel_load_n
         y = _analogue(y_true, n, self._bias, self._drift, self._phi, self._q, self._white,
                       self._quantised, self._res_safe, dt > 0.0)
         omega = self._wheel_speeds(t_s, dt, np.asarray(t.wheel_speed_rad_s, dtype=float))
