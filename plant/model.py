@@ -22,6 +22,7 @@ from plant import layout as L  # noqa: N812
 from plant.actuators import clip, steer_step, torque_step
 from plant.tire import N_MF, tire_forces
 
+N_WORK = 14  # rows of step's per-corner scratch array
 _V_KIN_MIN = 0.1  # m/s, floor of |vx| in the *reported* kinematic slip ratio only
 
 
@@ -36,8 +37,13 @@ def step(
     use_rate: bool,
     dt: float,
     o: np.ndarray,
+    w: np.ndarray,
 ) -> None:
-    """Advance the state ``s`` by one step ``dt`` in place; write outputs into ``o``."""
+    """Advance the state ``s`` by one step ``dt`` in place; write outputs into ``o``.
+
+    ``w`` is a (N_WORK, 4) scratch array for the per-corner intermediates (each row fully
+    written before it is read within the step), so a step allocates nothing.
+    """
     m = p[L.P_M]
     ms = p[L.P_MS]
     mu_w = p[L.P_MU]
@@ -78,16 +84,16 @@ def step(
     z = s[L.HEAVE]
     zd = s[L.HEAVE_RATE]
 
-    xi = np.empty(4)
-    yi = np.empty(4)
-    susp = np.empty(4)
-    suspd = np.empty(4)
-    fz = np.empty(4)
-    fxw = np.empty(4)
-    fyw = np.empty(4)
-    fyb = np.empty(4)
-    sx_vel = np.empty(4)
-    lam = np.empty(4)
+    xi = w[0]
+    yi = w[1]
+    susp = w[2]
+    suspd = w[3]
+    fz = w[4]
+    fxw = w[5]
+    fyw = w[6]
+    fyb = w[7]
+    sx_vel = w[8]
+    lam = w[9]
     sum_fx = 0.0
     sum_fy = 0.0
     sum_mz = 0.0
@@ -151,7 +157,7 @@ def step(
     fx_tot = sum_fx - f_aero - f_rr
 
     # ---- 4. suspension forces and moments on the sprung body ----
-    fs = np.empty(4)
+    fs = w[10]
     m_roll = 0.0
     m_pitch = 0.0
     for i in range(4):
@@ -174,7 +180,7 @@ def step(
 
     # roll-centre jacking: link force on the body at the roll centre (x_i, 0, h_rc), from
     # the quasi-static moment balance of each wheel assembly about its instant centre
-    jack = np.empty(4)
+    jack = w[11]
     for i in range(4):
         hrc = p[L.P_HRC_F] if i < 2 else p[L.P_HRC_R]
         jack[i] = -(hrc * (fyb[i] - mu_w * ay) + R * mu_w * ay) / yi[i]
@@ -191,14 +197,14 @@ def step(
 
     # ---- 6. heave and unsprung vertical (roll-centre jacking via the links) ----
     sum_vert = 0.0
-    zudd = np.empty(4)
+    zudd = w[12]
     for i in range(4):
         sum_vert += fs[i] + jack[i]
         zudd[i] = (fz[i] - mu_w * g - fs[i] - jack[i]) / mu_w
     zdd = sum_vert / ms - g
 
     # ---- 7. wheel spin (eq. 4) with a friction brake that sticks at standstill ----
-    omd = np.empty(4)
+    omd = w[13]
     for i in range(4):
         om = s[L.OMEGA + i]
         t_other = s[L.MOTOR + i] - fxw[i] * R
@@ -274,5 +280,6 @@ def run(
     o: np.ndarray,
 ) -> None:
     """Advance ``n_steps`` internal steps with the demands held (zero-order hold)."""
+    w = np.empty((N_WORK, 4))
     for _ in range(n_steps):
-        step(s, p, dem_torque, dem_steer, mu, use_lag, use_rate, dt, o)
+        step(s, p, dem_torque, dem_steer, mu, use_lag, use_rate, dt, o, w)

@@ -207,3 +207,28 @@ def test_10_friction_bounds_lateral_acceleration(name, phase, tire):
     assert ay_max > 0.8 * G  # really at the limit
     if tire == "brush":
         assert ay_max <= 1.05 * G
+
+
+@pytest.mark.parametrize("tire", ["magic_formula", "brush"])
+def test_scratch_rows_carry_nothing_between_steps(tire):
+    """The step kernel's per-corner scratch array is reused across the steps of one ``run``
+    call: n steps in one call equal n calls of one step each (a fresh scratch array per
+    step), bit for bit, through cornering, braking and a standstill."""
+    from plant import layout as L  # noqa: N812
+    from plant.model import run
+    from plant.tire import MODEL_BRUSH, MODEL_MAGIC_FORMULA
+
+    params = VehicleParams.load("default")
+    p = params.vector()
+    p[L.P_TIRE_MODEL] = MODEL_MAGIC_FORMULA if tire == "magic_formula" else MODEL_BRUSH
+    base = Plant(params, vx0=15.0)
+    s1, o1 = base._s.copy(), base._o.copy()
+    s2, o2 = base._s.copy(), base._o.copy()
+    torque = np.array([300.0, 300.0, -900.0, -900.0])
+    steer = np.array([0.08, 0.07, -0.02, -0.02])
+    for k in range(6):
+        t, d = torque * (-1) ** k, steer * (1 - k / 3)
+        run(s1, p, t, d, 0.9, True, True, 0.001, 200, o1)
+        for _ in range(200):
+            run(s2, p, t, d, 0.9, True, True, 0.001, 1, o2)
+        assert s1.tobytes() == s2.tobytes() and o1.tobytes() == o2.tobytes(), k
