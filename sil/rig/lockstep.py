@@ -206,7 +206,7 @@ def run_lockstep(
     gc.disable()
     t_wall = time.perf_counter()
     first_cycle_unix_s: float | None = None
-    with BusLogWriter(out / "bus.blf") as blf:
+    with BusLogWriter(out / "bus.blf", background=True) as blf:
 
         def log_wire() -> int:
             msgs = logger_bus.drain()

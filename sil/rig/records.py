@@ -13,6 +13,8 @@ from __future__ import annotations
 import json
 import math
 import struct
+import zlib
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,7 +61,67 @@ class BusLogWriter(can.BLFWriter):
     the object header and the CAN_MESSAGE record of a frame are packed in one call instead
     of three, with the writer's own timestamp, buffer and container bookkeeping. Error and
     CAN FD frames, and frames with a channel set, take the base class's path.
+
+    ``background=True`` compresses and writes each full 128 KiB container in one worker
+    thread, in order (zlib releases the GIL, so the caller's loop goes on meanwhile);
+    ``stop`` waits for it before the last container and the file header.
     """
+
+    def __init__(self, file: Any, *args: Any, background: bool = False, **kwargs: Any) -> None:
+        super().__init__(file, *args, **kwargs)
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="blf") if background else None
+        self._pending: list[Future] = []
+
+    def _flush(self) -> None:
+        if self._pool is None:
+            super()._flush()
+            return
+        if self.file.closed:
+            return
+        buffer = b"".join(self._buffer)
+        if not buffer:
+            return
+        chunk = buffer[: self.max_container_size]
+        tail = buffer[self.max_container_size :]
+        self._buffer = [tail]
+        self._buffer_size = len(tail)
+        self.uncompressed_size += (_blf.OBJ_HEADER_BASE_STRUCT.size
+                                   + _blf.LOG_CONTAINER_STRUCT.size + len(chunk))
+        running = []
+        for f in self._pending:
+            if f.done():
+                f.result()  # a failed write raises here
+            else:
+                running.append(f)
+        running.append(self._pool.submit(self._write_container, chunk))
+        self._pending = running
+
+    def _write_container(self, chunk: bytes) -> None:
+        """One log container, as ``BLFWriter._flush`` writes it."""
+        if self.compression_level:
+            data = zlib.compress(chunk, self.compression_level)
+            method = _blf.ZLIB_DEFLATE
+        else:
+            data, method = chunk, _blf.NO_COMPRESSION
+        obj_size = _blf.OBJ_HEADER_BASE_STRUCT.size + _blf.LOG_CONTAINER_STRUCT.size + len(data)
+        self.file.write(_blf.OBJ_HEADER_BASE_STRUCT.pack(
+            b"LOBJ", _blf.OBJ_HEADER_BASE_STRUCT.size, 1, obj_size, _blf.LOG_CONTAINER))
+        self.file.write(_blf.LOG_CONTAINER_STRUCT.pack(method, len(chunk)))
+        self.file.write(data)
+        self.file.write(b"\x00" * (obj_size % 4))
+
+    def stop(self) -> None:
+        if self._pool is not None:
+            pool, self._pool = self._pool, None
+            try:
+                for f in self._pending:
+                    f.result()  # a failed write raises here
+            except BaseException:
+                pool.shutdown(wait=True)
+                super(can.BLFWriter, self).stop()  # close the file; a log with a lost
+                raise  # container gets no header
+            pool.shutdown(wait=True)
+        super().stop()
 
     def on_message_received(self, msg: can.Message) -> None:
         if msg.is_error_frame or msg.is_fd or msg.channel is not None:

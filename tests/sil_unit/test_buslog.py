@@ -9,6 +9,7 @@ from pathlib import Path
 
 import can
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -48,16 +49,35 @@ def test_same_bytes_as_python_can(tmp_path_factory, msgs) -> None:
         can.BLFWriter, tmp / "ref.blf", msgs)
 
 
-def test_same_bytes_across_containers(tmp_path: Path) -> None:
-    """A lockstep-like log long enough to fill several 128 KiB containers (via ``log``)."""
+@pytest.mark.parametrize("background", [False, True])
+def test_same_bytes_across_containers(tmp_path: Path, background: bool) -> None:
+    """A lockstep-like log long enough to fill several 128 KiB containers (via ``log``),
+    containers written in the caller's thread or compressed in the background."""
     rng = np.random.default_rng(3)
     msgs = [can.Message(arbitration_id=int(rng.integers(0x100, 0x301)), is_extended_id=False,
                         data=rng.integers(0, 256, 8, dtype=np.uint8).tobytes(),
                         timestamp=0.0003 * k, is_rx=True)
             for k in range(12000)]
-    with BusLogWriter(tmp_path / "fast.blf") as writer:
+    with BusLogWriter(tmp_path / "fast.blf", background=background) as writer:
         for k in range(0, len(msgs), 7):
             writer.log(msgs[k:k + 7])
     ref = _write(can.BLFWriter, tmp_path / "ref.blf", msgs)
     assert (tmp_path / "fast.blf").read_bytes() == ref
     assert [m.data for m in can.BLFReader(tmp_path / "fast.blf")] == [m.data for m in msgs]
+
+
+def test_background_write_failure_is_raised_at_stop(tmp_path: Path, monkeypatch) -> None:
+    """A container that could not be written is an error of the log, not lost silently;
+    the file is closed all the same."""
+    writer = BusLogWriter(tmp_path / "bad.blf", background=True)
+
+    def fail(chunk: bytes) -> None:
+        raise OSError("disk full")
+
+    monkeypatch.setattr(writer, "_write_container", fail)
+    for k in range(4000):
+        writer.on_message_received(can.Message(arbitration_id=0x110, is_extended_id=False,
+                                               data=bytes(8), timestamp=0.01 * k))
+    with pytest.raises(OSError, match="disk full"):
+        writer.stop()
+    assert writer.file.closed
