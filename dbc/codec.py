@@ -336,10 +336,37 @@ def _encoder_source(spec: FrameSpec, saturate: bool) -> str:
     for b in range(1, spec.length):
         lines.append(f"    c = CRC_STEP[{crc} ^ data[{b}]]")
         crc = "c"
-    lines += [f"    data[0] = {crc} ^ CRC_XOR_OUT",
-              f"    return _Message(arbitration_id={spec.frame_id}, data=data, "
-              f"is_extended_id=False, dlc={spec.length})"]
+    lines.append(f"    data[0] = {crc} ^ CRC_XOR_OUT")
+    if MESSAGE_SLOTS_KNOWN:
+        # can.Message(arbitration_id=..., data=data, is_extended_id=False, dlc=...) with
+        # its slots stored directly (tested equal to the constructor's message)
+        lines.append("    m = _new_object(_Message)")
+        lines += [f"    m.{k} = {v}" for k, v in _message_fields(
+            spec.frame_id, "data", spec.length, is_rx=True).items()]
+        lines.append("    return m")
+    else:
+        lines.append(f"    return _Message(arbitration_id={spec.frame_id}, data=data, "
+                     f"is_extended_id=False, dlc={spec.length})")
     return "\n".join(lines) + "\n"
+
+
+# can.Message's slots (python-can 4.x). When they are these, a compiled encoder stores
+# them directly instead of calling the constructor (half the cost of a frame's object).
+_MESSAGE_SLOTS = frozenset((
+    "__weakref__", "arbitration_id", "bitrate_switch", "channel", "data", "dlc",
+    "error_state_indicator", "is_error_frame", "is_extended_id", "is_fd", "is_remote_frame",
+    "is_rx", "timestamp"))
+MESSAGE_SLOTS_KNOWN = frozenset(getattr(can.Message, "__slots__", ())) == _MESSAGE_SLOTS
+_new_object = object.__new__
+
+
+def _message_fields(frame_id: int, data: str, dlc: int, is_rx: bool) -> dict[str, str]:
+    """Source of each slot of a standard-ID data frame, as ``can.Message``'s constructor
+    sets them from ``arbitration_id``, ``data`` (a bytearray), ``dlc`` and ``is_rx``."""
+    return {"timestamp": "0.0", "arbitration_id": str(frame_id), "is_extended_id": "False",
+            "is_remote_frame": "False", "is_error_frame": "False", "channel": "None",
+            "is_fd": "False", "is_rx": str(is_rx), "bitrate_switch": "False",
+            "error_state_indicator": "False", "data": data, "dlc": str(dlc)}
 
 
 # Names the compiled functions use, looked up in this module at call time (so a test

@@ -21,6 +21,7 @@ from pathlib import Path
 import can
 from can.interfaces.virtual import VirtualBus
 
+from dbc.codec import MESSAGE_SLOTS_KNOWN
 from ecu.node import EcuCore, cycle_row
 from ecu.options import Options
 from ecu.reference import Reference
@@ -97,13 +98,43 @@ class LockstepBus(VirtualBus):
             if bus_queue is own:
                 continue
             if rx is None:
-                rx = can.Message(
-                    timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
-                    is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-                    is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=bytearray(msg.data),
-                    channel=None, is_rx=True,
-                )
+                rx = received_copy(msg)
             bus_queue.append(rx)
+
+
+def received_copy_reference(msg: can.Message) -> can.Message:
+    """The frame as a receiver gets it off the virtual wire: the sender's fields, a copy
+    of its data, no channel, ``is_rx``."""
+    return can.Message(
+        timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
+        is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+        is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=bytearray(msg.data),
+        channel=None, is_rx=True,
+    )
+
+
+def received_copy(msg: can.Message) -> can.Message:
+    """``received_copy_reference`` with the message's slots stored directly (the
+    constructor's work for these arguments; tested equal)."""
+    if not MESSAGE_SLOTS_KNOWN:
+        return received_copy_reference(msg)
+    rx = _new_object(can.Message)
+    rx.timestamp = msg.timestamp
+    rx.arbitration_id = msg.arbitration_id
+    rx.is_extended_id = msg.is_extended_id
+    rx.is_remote_frame = remote = msg.is_remote_frame
+    rx.is_error_frame = msg.is_error_frame
+    rx.channel = None
+    rx.is_fd = False
+    rx.is_rx = True
+    rx.bitrate_switch = False
+    rx.error_state_indicator = False
+    rx.data = bytearray() if remote else bytearray(msg.data)
+    rx.dlc = msg.dlc
+    return rx
+
+
+_new_object = object.__new__
 
 
 def received(bus: can.BusABC) -> list[can.Message]:

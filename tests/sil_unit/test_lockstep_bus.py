@@ -6,6 +6,8 @@ import uuid
 from pathlib import Path
 
 import can
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import dbc
 from sil.rig.config import RunConfig
@@ -68,3 +70,51 @@ def test_frames_corrupted_at_the_ecus_receive_reach_the_log_intact(tmp_path: Pat
     for m in frames:
         rx.feed(m)
     assert "crc" not in rx.rejects, rx.rejects
+
+
+_SLOTS = [s for s in can.Message.__slots__ if s != "__weakref__"]
+
+
+def _slots(m: can.Message) -> dict:
+    return {s: getattr(m, s) for s in _SLOTS}
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 0x1FFFFFFF), st.booleans(), st.booleans(), st.booleans(),
+       st.binary(max_size=8), st.floats(0, 1e4), st.sampled_from([None, 0, "vcan0"]),
+       st.booleans())
+def test_received_copy_equals_the_constructor_copy(fid, ext, remote, error, data, ts, channel,
+                                                   is_rx) -> None:
+    """Oracle: python-can's Message constructor with the same arguments: every slot equal,
+    the data a new bytearray."""
+    from sil.rig.lockstep import received_copy, received_copy_reference
+
+    msg = can.Message(arbitration_id=fid if ext else fid & 0x7FF, is_extended_id=ext,
+                      is_remote_frame=remote, is_error_frame=error, data=data, timestamp=ts,
+                      channel=channel, is_rx=is_rx, dlc=len(data))
+    got, want = received_copy(msg), received_copy_reference(msg)
+    assert _slots(got) == _slots(want)
+    assert type(got.data) is bytearray and got.data is not msg.data
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.data())
+def test_encoded_frames_equal_constructor_frames(data) -> None:
+    """Every compiled encoder's frame has the slots of ``can.Message(arbitration_id=...,
+    data=..., is_extended_id=False, dlc=...)`` of the same bytes."""
+    import numpy as np
+
+    from dbc import CommandEncoder, Commands, SensorEncoder, Sensors, StatusEncoder
+    from dbc.types import EcuStatus
+
+    small = st.floats(-0.5, 0.5)  # within every signal range (0.5 rad is 28.6 deg)
+    arr = lambda: np.array([data.draw(small) for _ in range(4)])  # noqa: E731
+    frames = (SensorEncoder().encode(Sensors(ax_mps2=data.draw(small), wheel_speed_rad_s=arr(),
+                                             steer_rad=arr()), force_all=True)
+              + CommandEncoder().encode(Commands(torque_nm=arr(), steer_rad=arr()))
+              + StatusEncoder().encode(EcuStatus(cycle_counter=data.draw(st.integers(0, 99)))))
+    for f in frames:
+        ref = can.Message(arbitration_id=f.arbitration_id, data=bytearray(f.data),
+                          is_extended_id=False, dlc=len(f.data))
+        assert _slots(f) == _slots(ref)
+        assert type(f.data) is bytearray
