@@ -2,7 +2,9 @@
 
 Exit codes: 0 every point ran; 1 some points failed (their rows say why; the table is
 written); 2 bad input (spec, flags, criterion, an unreachable scheduler, workers with
-other code), with a one-line ``sil sweep: error: ...`` and nothing run.
+other code), with a one-line ``sil sweep: error: ...`` and nothing run; 130 interrupted
+(Ctrl-C): running points cancelled, finished ones kept in the cache and, for a sweep,
+in the table.
 """
 
 from __future__ import annotations
@@ -98,6 +100,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                          plots=not args.no_plots)
     except (SpecError, EngineError) as exc:
         return _fail("sweep", exc)
+    if info["interrupted"]:
+        print(f"sil sweep: interrupted after {info['wall_s']:.1f} s with {info['points_done']} "
+              f"of {info['points']} points in {args.out / 'points.parquet'} ({info['failed']} "
+              f"failed); every run that finished is in the cache {info['cache_dir']}: run the "
+              "same command to do the rest", file=sys.stderr)
+        return 130
     print(f"sil sweep: {info['points']} points ({info['executed']} run, {info['cached']} "
           f"cached, {info['failed']} failed) in {info['wall_s']:.1f} s on "
           f"{info['cluster'].get('workers')} workers; table {args.out / 'points.parquet'}")
@@ -147,7 +155,15 @@ def cmd_envelope(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         with Engine(args.cache or out / "runs", scheduler=args.scheduler, workers=args.workers,
                     force=args.force, progress=not args.quiet, desc="sil envelope") as engine:
-            results = search.run(engine)
+            try:
+                results = search.run(engine)
+            except KeyboardInterrupt:
+                done = engine.executed
+                engine.close()
+                print(f"sil envelope: interrupted after {time.perf_counter() - t0:.1f} s; "
+                      f"{done} finished runs are in the cache ({engine.cache_dir}), "
+                      "run the same command to go on", file=sys.stderr)
+                return 130
             cluster = engine.info()
             counts = {"executed": engine.executed, "cached": engine.cached,
                       "code_version": engine.version}

@@ -11,9 +11,13 @@ One way to run many runs, for the study, sweeps and envelope searches::
             ...
 
 Workers are processes with one thread each (numba kernels and piqp are not made for
-threads sharing a process). Each point runs on a worker in a temporary folder; the worker
-sends back the summary and the run's files, and the client writes them into
-``cache_dir/<key>/`` (no shared file system needed, so workers may sit on other hosts).
+threads sharing a process). Where a worker sees the client's cache folder (same machine,
+or a shared file system at the same path: checked with a probe file the client writes
+when the cluster starts, see :func:`sees_probe`), it runs the point straight into a
+temporary folder inside the cache and renames it into ``cache_dir/<key>/`` itself, and
+only the summary comes back. A worker that does not see it (another host, no shared file
+system) runs the point in a local temporary folder and sends the summary and the run's
+files back; the client writes the entry. ``shared_cache=False`` forces the second way.
 A record is ``{"key", "config", "summary" | "error", "extra", "cached", "wall_s",
 "run_dir", "host"}``. A run that raises becomes a record with ``error`` (never an
 exception out of the engine); a worker that dies has its task rescheduled by Dask, and a
@@ -65,6 +69,11 @@ WORKER_CONFIG = {
                                             "OPENBLAS_NUM_THREADS": 1,
                                             "NUMBA_NUM_THREADS": 1},
     "distributed.scheduler.allowed-failures": 3,
+    # one thread per worker and tasks queued on the scheduler: nothing to balance by
+    # stealing, and a task's result (a summary) is never worth spilling to disk
+    "distributed.scheduler.work-stealing": False,
+    "distributed.worker.memory.target": False,
+    "distributed.worker.memory.spill": False,
 }
 
 
@@ -87,31 +96,94 @@ def resolve(ref: str) -> Callable:
     return getattr(importlib.import_module(module), name)
 
 
-def run_point(cfg_dict: dict, runner: str, post: str | None, keep_files: bool) -> dict:
-    """Worker task: one run in a temporary folder; summary, extra metrics and files back.
+def sees_probe(path: str, token: str) -> bool:
+    """Whether this process reads ``token`` from ``path``: the client's cache folder is
+    this process's too (remembered per probe, so a worker checks once)."""
+    seen = _PROBES.get((path, token))
+    if seen is None:
+        try:
+            seen = Path(path).read_text() == token
+        except OSError:
+            seen = False
+        _PROBES[(path, token)] = seen
+    return seen
 
-    An exception from the run (or from ``post``) is returned as ``error``: a failed point
-    is a result, not a failed task.
+
+_PROBES: dict[tuple[str, str], bool] = {}
+
+
+def commit_entry(cache_dir: Path, key: str, part: Path, cfg_dict: dict, version: str,
+                 summary: dict, extra: object, post: str | None, wall_s: float,
+                 host: str, files_kept: bool = True) -> dict:
+    """Turn the run folder ``part`` (inside ``cache_dir``) into the cache entry ``key``:
+    summary with its final ``out_dir``, ``run_meta.json`` last, then one rename. Returns
+    the summary as stored."""
+    final = cache_dir / key
+    files = sorted(p.name for p in part.iterdir()
+                   if p.is_file() and p.name not in ("summary.json", META_FILE))
+    summary = json_safe(dict(summary, out_dir=str(final)))
+    (part / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
+    meta = {"config": cfg_dict, "code_version": version, "wall_s": wall_s, "host": host,
+            "extra": {post: extra} if post else {}, "files": files, "files_kept": files_kept}
+    (part / META_FILE).write_text(
+        json.dumps(json_safe(meta), indent=2, sort_keys=True, allow_nan=False))
+    if final.exists():
+        shutil.rmtree(final, ignore_errors=True)
+    try:
+        part.rename(final)
+    except OSError:  # another sweep stored the same run meanwhile: keep theirs
+        shutil.rmtree(part, ignore_errors=True)
+    return summary
+
+
+def part_dir(cache_dir: Path, key: str) -> Path:
+    """A fresh temporary folder next to the entry ``key`` (same file system: the rename
+    into place is atomic)."""
+    part = cache_dir / f".{key}.{uuid.uuid4().hex[:8]}.part"
+    part.mkdir(parents=True)
+    return part
+
+
+def run_point(cfg_dict: dict, runner: str, post: str | None, keep_files: bool,
+              store: dict | None = None) -> dict:
+    """Worker task: one run; its summary and extra metrics back, and its files either
+    written into the cache here or sent back.
+
+    ``store`` (``{"dir", "key", "version", "probe", "token"}``) lets the worker write the
+    cache entry itself when it sees the probe file with the token and runs the client's
+    code version; the result then carries ``stored`` and no files. An exception from the
+    run (or from ``post``) is returned as ``error``: a failed point is a result, not a
+    failed task.
     """
     t0 = time.perf_counter()
     host = socket.gethostname()
-    out = Path(tempfile.mkdtemp(prefix="sil-point-"))
+    version = process_code_version()
+    direct = (store is not None and store["version"] == version
+              and sees_probe(store["probe"], store["token"]))
+    out = (part_dir(Path(store["dir"]), store["key"]) if direct
+           else Path(tempfile.mkdtemp(prefix="sil-point-")))
     try:
         cfg = config_from_dict(cfg_dict)
         summary = resolve(runner)(cfg, out)
         extra = resolve(post)(cfg, out) if post else None
+        wall_s = time.perf_counter() - t0
+        if direct:
+            summary = commit_entry(Path(store["dir"]), store["key"], out, cfg_dict, version,
+                                   summary, extra, post, wall_s, host)
+            return {"summary": summary, "extra": extra, "stored": True, "host": host,
+                    "code_version": version, "wall_s": wall_s}
         files: dict[str, bytes] = {}
         if keep_files:
             for path in sorted(out.iterdir()):
                 if path.is_file() and path.name not in ("summary.json", META_FILE):
                     files[path.name] = path.read_bytes()
         return {"summary": summary, "extra": extra, "files": files, "host": host,
-                "code_version": process_code_version(), "wall_s": time.perf_counter() - t0}
+                "code_version": version, "wall_s": wall_s}
     except Exception:  # a failed run is a finding, reported in its row
         return {"error": traceback.format_exc(), "host": host,
-                "code_version": process_code_version(), "wall_s": time.perf_counter() - t0}
+                "code_version": version, "wall_s": time.perf_counter() - t0}
     finally:
-        shutil.rmtree(out, ignore_errors=True)
+        shutil.rmtree(out, ignore_errors=True)  # gone already when committed
 
 
 def json_safe(value: object) -> object:
@@ -168,7 +240,9 @@ class Engine:
     each. With a scheduler, ``workers`` is how many workers to wait for. ``runner`` and
     ``post`` are ``module:function`` names importable on the workers: ``runner(cfg, out)``
     makes a run in ``out`` and returns its summary, ``post(cfg, out)`` derives extra
-    metrics from the run's folder (stored in the cache with the run).
+    metrics from the run's folder (stored in the cache with the run). ``shared_cache``:
+    None lets each worker write the entries it runs when it sees ``cache_dir`` (probe
+    file), False makes every worker send its run's files back to the client.
     """
 
     def __init__(self, cache_dir: Path, *, scheduler: str | None = None,
@@ -176,7 +250,7 @@ class Engine:
                  runner: str = DEFAULT_RUNNER, post: str | None = None,
                  keep_files: bool = True, retries: int = 2, progress: bool = True,
                  desc: str = "runs", version: str | None = None,
-                 connect_timeout_s: float = 30.0) -> None:
+                 connect_timeout_s: float = 30.0, shared_cache: bool | None = None) -> None:
         if workers is not None and workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.cache_dir = Path(cache_dir)
@@ -192,6 +266,9 @@ class Engine:
         self.desc = desc
         self.version = version or code_version()
         self.connect_timeout_s = connect_timeout_s
+        self.shared_cache = shared_cache
+        self._probe: Path | None = None
+        self._token = uuid.uuid4().hex
         self.client = None
         self.cluster = None
         self._ac = None
@@ -241,14 +318,23 @@ class Engine:
         else:
             n = self.workers or os.cpu_count() or 1
             n = max(1, min(n, expected)) if expected else n
-            with dask.config.set(WORKER_CONFIG):
+            from sil.batch.worker_setup import LocalWorkerSetup, ignoring_interrupts
+
+            # worker processes inherit the ignored SIGINT (Ctrl-C is the client's)
+            with dask.config.set(WORKER_CONFIG), ignoring_interrupts():
                 # in processes: TCP on loopback only; in threads: in-process comms
                 where = {"host": "127.0.0.1"} if self.processes else {}
                 self.cluster = LocalCluster(
                     n_workers=n, threads_per_worker=1, processes=self.processes,
                     dashboard_address=":0", silence_logs=logging.ERROR, **where)
             self.client = Client(self.cluster)
+            if self.processes:
+                modules = {ref.partition(":")[0] for ref in (self.runner, self.post) if ref}
+                self.client.register_plugin(LocalWorkerSetup(sorted(modules)))
         self._check_worker_code()
+        if self.shared_cache is not False:
+            self._probe = self.cache_dir / f".probe-{self._token[:12]}"
+            self._probe.write_text(self._token)
         self._ac = as_completed()
 
     def _check_worker_code(self) -> None:
@@ -260,15 +346,37 @@ class Engine:
                               + ", ".join(f"{w} has {v}" for w, v in sorted(other.items())))
 
     def close(self) -> None:
+        """Cancel what is still running, close the client, then the LocalCluster (its
+        workers first), quietly; Ctrl-C meanwhile is ignored."""
+        from contextlib import nullcontext
+
         if self._bar is not None:
             self._bar.close()
             self._bar = None
-        if self.client is not None:
-            self.client.close()
-            self.client = None
-        if self.cluster is not None:
-            self.cluster.close()
-            self.cluster = None
+        quiet = nullcontext()
+        if self.client is not None and self.cluster is not None:
+            from sil.batch.worker_setup import ignoring_interrupts, quiet_shutdown
+
+            quiet = ignoring_interrupts()
+        with quiet:
+            if self.client is not None:
+                try:
+                    if self._futures:
+                        self.client.cancel(list(self._futures))
+                    if self.cluster is not None:
+                        self.client.run(quiet_shutdown)
+                except Exception:  # a cluster that is going away anyway
+                    pass
+                self.client.close()
+                self.client = None
+            if self.cluster is not None:
+                self.cluster.close()
+                self.cluster = None
+        self._futures.clear()
+        self._inflight.clear()
+        if self._probe is not None:
+            self._probe.unlink(missing_ok=True)
+            self._probe = None
 
     def info(self) -> dict:
         """Scheduler address and workers (host, threads) of the running cluster."""
@@ -315,8 +423,12 @@ class Engine:
                 bar.update(1)
             else:
                 self._ensure_client(self._expected)
+                store = None if self._probe is None else {
+                    "dir": str(self.cache_dir.resolve()), "key": key, "version": self.version,
+                    "probe": str(self._probe.resolve()), "token": self._token}
                 fut = self.client.submit(run_point, cfg.as_dict(), self.runner, self.post,
-                                         self.keep_files, key=f"lockstep-{key}-{uuid.uuid4().hex}",
+                                         self.keep_files, store,
+                                         key=f"lockstep-{key}-{uuid.uuid4().hex}",
                                          pure=False, retries=self.retries, priority=priority)
                 self._futures[fut] = (key, cfg)
                 self._inflight[key] = [tag]
@@ -378,28 +490,20 @@ class Engine:
             self._bar.write(f"{self.desc}: run {cfg.maneuver} {cfg.options()} "
                             f"failed: {result['error'].strip().splitlines()[-1]}")
         else:
-            rec["summary"] = self._store(key, cfg, result)
+            rec["summary"] = (result["summary"] if result.get("stored")
+                              else self._store(key, cfg, result))
             rec["extra"] = result.get("extra")
         self._done[key] = rec
         return rec
 
     def _store(self, key: str, cfg: RunConfig, result: dict) -> dict:
-        """Write a finished run into ``cache_dir/key`` atomically; its summary as stored."""
-        final = self.cache_dir / key
-        part = self.cache_dir / f".{key}.{uuid.uuid4().hex[:8]}.part"
-        part.mkdir(parents=True)
+        """Write a run whose files came back into ``cache_dir/key`` atomically; its
+        summary as stored."""
+        part = part_dir(self.cache_dir, key)
         files = result.get("files") or {}
         for name, data in files.items():
             (part / name).write_bytes(data)
-        summary = json_safe(dict(result["summary"], out_dir=str(final)))
-        (part / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
-        meta = {"config": cfg.as_dict(), "code_version": self.version,
-                "wall_s": result.get("wall_s"), "host": result.get("host"),
-                "extra": {self.post: result.get("extra")} if self.post else {},
-                "files": sorted(files), "files_kept": self.keep_files}
-        (part / META_FILE).write_text(
-            json.dumps(json_safe(meta), indent=2, sort_keys=True, allow_nan=False))
-        if final.exists():
-            shutil.rmtree(final)
-        part.rename(final)
+        summary = commit_entry(self.cache_dir, key, part, cfg.as_dict(), self.version,
+                               result["summary"], result.get("extra"), self.post,
+                               result.get("wall_s"), result.get("host"), self.keep_files)
         return summary

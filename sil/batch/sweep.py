@@ -20,7 +20,11 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None,
               processes: bool = True) -> dict:
     """Run every point of ``spec`` (cached points are not re-run) and write ``out``:
     ``points.parquet``, ``points.csv``, ``sweep.json`` and heatmaps. Returns sweep.json's
-    content."""
+    content.
+
+    Ctrl-C (KeyboardInterrupt) stops the sweep: what is running is cancelled, the cluster
+    closed, and the table and sweep.json (``"interrupted": true``) hold the points that
+    finished (they are cached; running the sweep again runs the rest)."""
     out.mkdir(parents=True, exist_ok=True)
     cache_dir = cache_dir or out / "runs"
     t0 = time.perf_counter()
@@ -29,16 +33,24 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None,
     with Engine(cache_dir, scheduler=scheduler, workers=workers, force=force,
                 progress=progress, desc=f"sil sweep {spec.name}", processes=processes,
                 **extra) as engine:
-        engine.expect(spec.configs)
-        for i, cfg in enumerate(spec.configs):
-            engine.add(cfg, tag=i)
-        records = dict(engine.completed())
-        cluster = engine.info()
+        records: dict[int, dict] = {}
+        interrupted = False
+        try:
+            engine.expect(spec.configs)
+            for i, cfg in enumerate(spec.configs):
+                engine.add(cfg, tag=i)
+            for i, rec in engine.completed():
+                records[i] = rec
+        except KeyboardInterrupt:
+            interrupted = True
+        cluster = engine.info() if not interrupted else {"scheduler": scheduler,
+                                                          "interrupted": True}
         counts = {"executed": engine.executed, "cached": engine.cached,
                   "failed": sum(1 for r in records.values() if "error" in r)}
         version = engine.version
     wall_s = time.perf_counter() - t0
-    rows = [table.row_of(i, records[i]) for i in range(len(spec.configs))]
+    done = [i for i in range(len(spec.configs)) if i in records]
+    rows = [table.row_of(i, records[i]) for i in done]
     files = [p.name for p in table.write(rows, out)]
     info = {
         "name": spec.name,
@@ -46,20 +58,22 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None,
         "spec": spec.source,
         "swept": spec.swept,
         "points": len(spec.configs),
+        "interrupted": interrupted,
+        "points_done": len(done),
         "distinct_runs": len({r["key"] for r in records.values()}),
         **counts,
         "code_version": version,
         "started": started,
         "wall_s": wall_s,
-        "points_per_s": len(spec.configs) / wall_s if wall_s > 0 else None,
+        "points_per_s": len(done) / wall_s if wall_s > 0 else None,
         "machine": machine_info(),
         "cluster": cluster,
         "cache_dir": str(cache_dir),
         "tables": files,
         "failures": [{"point": i, "config": records[i]["config"], "error": records[i]["error"]}
-                     for i in range(len(spec.configs)) if "error" in records[i]],
+                     for i in done if "error" in records[i]],
     }
-    if plots:
+    if plots and rows:
         from sil.batch import plots as batch_plots
 
         metrics = spec.plot_metrics or [m for m in DEFAULT_PLOT_METRICS

@@ -386,9 +386,15 @@ def cmd_study(args: argparse.Namespace) -> int:
             print(f"sil study: unknown groups {unknown}; choose from {list(GROUPS)}",
                   file=sys.stderr)
             return 2
-    results = run_study(args.out, vehicle=args.vehicle, quick=args.quick, force=args.force,
-                        jobs=args.jobs, mode=args.mode, progress=not args.quiet,
-                        cache_dir=args.cache, groups=groups, scheduler=args.scheduler)
+    try:
+        results = run_study(args.out, vehicle=args.vehicle, quick=args.quick,
+                            force=args.force, jobs=args.jobs, mode=args.mode,
+                            progress=not args.quiet, cache_dir=args.cache, groups=groups,
+                            scheduler=args.scheduler)
+    except KeyboardInterrupt:
+        print("sil study: interrupted; the runs that finished are in the cache, run the "
+              "same command to go on", file=sys.stderr)
+        return 130
     print(f"sil study: {results['distinct_runs']} distinct runs "
           f"({results['executed_runs']} executed, {results['failed_runs']} failed) in "
           f"{results['total_wall_s']:.1f} s; report {args.out / 'report.md'}")
