@@ -1,24 +1,40 @@
 """Benchmark of sweep throughput: N lockstep DLC points on the Dask engine vs one after another.
 
-The anchor is the same points run one after another in this process (the engine's own
-runner in a loop, numba cache warm, no cluster), timed in the same run; the figure is
-the ratio of points per second. Both start from an empty cache.
-Run: .venv/bin/python bench/bench_sweep.py [--workers 2] [--points 16] [--maneuver dlc]
+The anchor is what a user would otherwise do: the same N lockstep runs in one process, one
+after another (the engine's own runner in a loop). Each figure is a ratio of points per
+second to that anchor, timed in the same repeat, adjacent to it (on a shared machine the
+speed drifts within minutes). Every phase starts from an empty cache.
+
+- warm: imports done and numba kernels loaded before timing, in both (the loop's process
+  ran one point first; the engine's workers did one run each): the steady-state rate.
+- cold: from the command to the result, each in a fresh Python process (interpreter
+  start, imports, for the engine also the LocalCluster start and its workers' imports):
+  what a user waits for with ``sil sweep`` against a script that loops.
+- plain: the same points on W plain ``multiprocessing`` processes (no Dask, warm): what
+  the machine itself gives in parallel, the ceiling of any engine.
+
+Run: .venv/bin/python bench/bench_sweep.py [--workers 2] [--points 16] [--repeats 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import multiprocessing
 import os
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from sil.batch.engine import Engine, lockstep_runner
-from sil.batch.params import point_config
+START = time.perf_counter()
 
 
 def _points(maneuver: str, n: int) -> list:
+    from sil.batch.params import point_config
+
     constraints = ("box", "afv")
     speeds = [60.0 + 40.0 * i / max(1, n // 2 - 1) for i in range(n // 2)]
     return [point_config({"maneuver": maneuver, "speed": s, "constraint": c})
@@ -30,28 +46,85 @@ def _cpu_s() -> float:
     return t.user + t.system
 
 
-def _warm(tmp: str) -> float:
-    """On a worker: one short lockstep run (imports, numba cache); returns its CPU time."""
-    cfg = point_config({"maneuver": "step-yaw"})
-    lockstep_runner(cfg, Path(tempfile.mkdtemp(dir=tmp)))
+def _run_into_tmp(cfg) -> float:
+    """One lockstep run into a fresh temporary folder; its thread CPU time [s]."""
+    from sil.batch.engine import lockstep_runner
+
+    with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+        t = time.thread_time()
+        lockstep_runner(cfg, Path(tmp) / "run")
+        return time.thread_time() - t
+
+
+def _warm_worker() -> float:
+    """On a worker: one short lockstep run (imports, numba cache); its CPU time after."""
+    from sil.batch.params import point_config
+
+    _run_into_tmp(point_config({"maneuver": "step-yaw"}))
     return _cpu_s()
 
 
-def _engine_phase(cfgs, cache: Path, workers: int, warm: bool, tmp: str) -> dict:
+def seq_phase(cfgs) -> dict:
+    t0, c0 = time.perf_counter(), _cpu_s()
+    for cfg in cfgs:
+        _run_into_tmp(cfg)
+    return {"wall": time.perf_counter() - t0, "cpu": _cpu_s() - c0}
+
+
+def plain_phase(cfgs, workers: int) -> dict:
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        pool.map(_run_into_tmp, cfgs[:workers], chunksize=1)  # warm every process
+        t0 = time.perf_counter()
+        thread_cpu = pool.map(_run_into_tmp, cfgs, chunksize=1)
+        wall = time.perf_counter() - t0
+    return {"wall": wall, "cpu": sum(thread_cpu)}
+
+
+def engine_phase(cfgs, cache: Path, workers: int, warm: bool) -> dict:
+    from sil.batch.engine import Engine
+
     t0 = time.perf_counter()
     with Engine(cache, workers=workers, progress=False) as eng:
         eng._ensure_client(workers)
-        cpu0 = eng.client.run(_warm, tmp) if warm else eng.client.run(_cpu_s)
+        cpu0 = eng.client.run(_warm_worker) if warm else eng.client.run(_cpu_s)
         if warm:
             t0 = time.perf_counter()
-        client_cpu0 = _cpu_s()
+        client0 = _cpu_s()
         records = eng.run(cfgs)
         wall = time.perf_counter() - t0
+        client = _cpu_s() - client0
         cpu1 = eng.client.run(_cpu_s)
         workers_up = eng.info()["workers"]
-    cpu = sum(cpu1[w] - cpu0.get(w, 0.0) for w in cpu1) + _cpu_s() - client_cpu0
-    return {"wall": wall, "cpu": cpu, "workers": workers_up,
-            "failed": sum(1 for r in records.values() if "error" in r)}
+    worker = sum(cpu1[w] - cpu0.get(w, 0.0) for w in cpu1)
+    return {"wall": wall, "cpu": worker + client, "worker_cpu": worker, "client_cpu": client,
+            "workers": workers_up, "failed": sum(1 for r in records.values() if "error" in r)}
+
+
+def cold_phase(kind: str, args: argparse.Namespace, tmp: str) -> dict:
+    """``kind`` (seq or engine) in a fresh Python process, timed from its start."""
+    cmd = [sys.executable, __file__, "--phase", kind, "--workers", str(args.workers),
+           "--points", str(args.points), "--maneuver", args.maneuver, "--tmp", tmp]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"bench_sweep: the cold {kind} phase failed:\n{proc.stderr}")
+    return {"wall": wall, **json.loads(proc.stdout.strip().splitlines()[-1])}
+
+
+def _child(args: argparse.Namespace) -> None:
+    """A cold phase inside its fresh process: prints its figures as one JSON line."""
+    cfgs = _points(args.maneuver, args.points)
+    if args.phase == "seq":
+        res = seq_phase(cfgs)
+    else:
+        res = engine_phase(cfgs, Path(tempfile.mkdtemp(dir=args.tmp)), args.workers, False)
+    res["import_to_end"] = time.perf_counter() - START
+    print(json.dumps(res))
+
+
+def _load() -> str:
+    return " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
 def main() -> None:
@@ -59,27 +132,52 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--points", type=int, default=16)
     ap.add_argument("--maneuver", default="dlc")
+    ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--no-cold", action="store_true", help="leave out the cold phases")
+    ap.add_argument("--phase", choices=["seq", "engine"], help=argparse.SUPPRESS)
+    ap.add_argument("--tmp", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.phase:
+        _child(args)
+        return
     cfgs = _points(args.maneuver, args.points)
     n = len(cfgs)
+    print(f"{n} {args.maneuver} points, {args.workers} workers, {os.cpu_count()} cores, "
+          f"nice {os.nice(0)}, load average {_load()}")
+    ratios: dict[str, list[float]] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        lockstep_runner(cfgs[0], Path(tmp) / "warm")  # imports and numba cache
-        t0, c0 = time.perf_counter(), _cpu_s()
-        for i, cfg in enumerate(cfgs):
-            lockstep_runner(cfg, Path(tmp) / f"seq{i}")
-        t_seq, c_seq = time.perf_counter() - t0, _cpu_s() - c0
-        cold = _engine_phase(cfgs, Path(tmp) / "cold", args.workers, False, tmp)
-        warm = _engine_phase(cfgs, Path(tmp) / "warm-cache", args.workers, True, tmp)
-    print(f"{n} {args.maneuver} points, {os.cpu_count()} cores, load average "
-          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}")
-    print(f"  one after another (in-process loop, warm): {t_seq:6.1f} s  "
-          f"{n / t_seq:.3f} points/s  CPU {c_seq / n:.2f} s/point")
-    for name, ph in (("engine, cold workers (incl. cluster start)", cold),
-                     ("engine, warm workers", warm)):
-        print(f"  {name}: {ph['wall']:6.1f} s  {n / ph['wall']:.3f} points/s  "
-              f"CPU {ph['cpu'] / n:.2f} s/point  ({ph['workers']} workers, "
-              f"{ph['failed']} failed)  ratio {t_seq / ph['wall']:.2f}x")
-    print("  goal: ratio >= 1.7x on 2 cores")
+        _run_into_tmp(cfgs[0])  # imports and numba cache of this process
+        for rep in range(args.repeats):
+            phases = [("one after another, warm", lambda: seq_phase(cfgs)),
+                      ("plain processes, warm", lambda: plain_phase(cfgs, args.workers)),
+                      ("engine, warm workers", lambda: engine_phase(
+                          cfgs, Path(tempfile.mkdtemp(dir=tmp)), args.workers, True))]
+            if not args.no_cold:
+                phases += [("one after another, cold process", lambda: cold_phase(
+                                "seq", args, tmp)),
+                           ("engine, cold (sil sweep-like)", lambda: cold_phase(
+                               "engine", args, tmp))]
+            print(f"repeat {rep + 1}/{args.repeats}")
+            anchors: dict[str, float] = {}
+            for name, fn in phases:
+                load0 = _load()
+                res = fn()
+                anchor_name = ("one after another, cold process" if "cold" in name
+                               else "one after another, warm")
+                if name.startswith("one after another"):
+                    anchors[name] = res["wall"]
+                ratio = anchors[anchor_name] / res["wall"]
+                ratios.setdefault(name, []).append(ratio)
+                split = (f" (workers {res['worker_cpu'] / n:.2f} + client "
+                         f"{res['client_cpu'] / n:.2f})" if "worker_cpu" in res else "")
+                print(f"  {name:33s} {res['wall']:6.1f} s  {n / res['wall']:.3f} points/s  "
+                      f"CPU {res['cpu'] / n:.2f} s/point{split}  ratio {ratio:.2f}x  "
+                      f"[load {load0} -> {_load()}]")
+    if args.repeats > 1:
+        print("median ratios: " + ", ".join(
+            f"{name} {statistics.median(r):.2f}x" for name, r in ratios.items()
+            if not name.startswith("one after another")))
+    print(f"goal: ratio >= 1.7x on 2 cores (load average now {_load()})")
 
 
 if __name__ == "__main__":

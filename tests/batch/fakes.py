@@ -38,3 +38,27 @@ def dies_once_runner(cfg: RunConfig, out: Path) -> dict:
         marker.write_text("x")
         os._exit(17)
     return threshold_runner(cfg, out)
+
+
+def where_runner(cfg: RunConfig, out: Path) -> dict:
+    """The synthetic summary plus the folder the run was made in (``ran_in``)."""
+    summary = threshold_runner(cfg, out)
+    summary["ran_in"] = str(out.resolve().parent)
+    return summary
+
+
+def slow_runner(cfg: RunConfig, out: Path) -> dict:
+    """The synthetic summary; from 100 km/h up only after ``cfg.speed_kmh / 10`` s of real
+    lockstep step-yaw runs back to back (a worker busy in the run code, to be interrupted)."""
+    import dataclasses
+    import time
+
+    from sil.batch.engine import lockstep_runner
+
+    end = time.monotonic() + (cfg.speed_kmh / 10.0 if cfg.speed_kmh >= 100.0 else 0.0)
+    n = 0
+    while time.monotonic() < end:
+        lockstep_runner(dataclasses.replace(cfg, maneuver="step-yaw", speed_kmh=80.0),
+                        out / f"busy{n}")
+        n += 1
+    return threshold_runner(cfg, out)
