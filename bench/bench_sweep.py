@@ -13,6 +13,10 @@ speed drifts within minutes). Every phase starts from an empty cache.
 - plain: the same points on W plain ``multiprocessing`` processes (no Dask, warm): what
   the machine itself gives in parallel, the ceiling of any engine.
 
+CPU per point is split into the runs' own thread CPU (the lockstep run itself, the same
+code everywhere), the workers' other CPU (Dask's threads, result handling, the cache
+write) and the client's (scheduler, nannies, client): where an engine's extra cost goes.
+
 Run: .venv/bin/python bench/bench_sweep.py [--workers 2] [--points 16] [--repeats 3]
 """
 
@@ -56,6 +60,16 @@ def _run_into_tmp(cfg) -> float:
         return time.thread_time() - t
 
 
+def timed_runner(cfg, out: Path) -> dict:
+    """The engine's runner, with the thread CPU time of the run in its summary."""
+    from sil.batch.engine import lockstep_runner
+
+    t = time.thread_time()
+    summary = lockstep_runner(cfg, out)
+    summary["bench_run_thread_cpu_s"] = time.thread_time() - t
+    return summary
+
+
 def _warm_worker() -> float:
     """On a worker: one short lockstep run (imports, numba cache); its CPU time after."""
     from sil.batch.params import point_config
@@ -66,9 +80,8 @@ def _warm_worker() -> float:
 
 def seq_phase(cfgs) -> dict:
     t0, c0 = time.perf_counter(), _cpu_s()
-    for cfg in cfgs:
-        _run_into_tmp(cfg)
-    return {"wall": time.perf_counter() - t0, "cpu": _cpu_s() - c0}
+    runs = sum(_run_into_tmp(cfg) for cfg in cfgs)
+    return {"wall": time.perf_counter() - t0, "cpu": _cpu_s() - c0, "run_cpu": runs}
 
 
 def plain_phase(cfgs, workers: int) -> dict:
@@ -77,14 +90,16 @@ def plain_phase(cfgs, workers: int) -> dict:
         t0 = time.perf_counter()
         thread_cpu = pool.map(_run_into_tmp, cfgs, chunksize=1)
         wall = time.perf_counter() - t0
-    return {"wall": wall, "cpu": sum(thread_cpu)}
+    return {"wall": wall, "cpu": sum(thread_cpu), "run_cpu": sum(thread_cpu)}
 
 
 def engine_phase(cfgs, cache: Path, workers: int, warm: bool) -> dict:
     from sil.batch.engine import Engine
 
     t0 = time.perf_counter()
-    with Engine(cache, workers=workers, progress=False) as eng:
+    # the worker processes are spawned with this script's folder on their path
+    with Engine(cache, workers=workers, progress=False,
+                runner=f"{Path(__file__).stem}:timed_runner") as eng:
         eng._ensure_client(workers)
         cpu0 = eng.client.run(_warm_worker) if warm else eng.client.run(_cpu_s)
         if warm:
@@ -96,7 +111,10 @@ def engine_phase(cfgs, cache: Path, workers: int, warm: bool) -> dict:
         cpu1 = eng.client.run(_cpu_s)
         workers_up = eng.info()["workers"]
     worker = sum(cpu1[w] - cpu0.get(w, 0.0) for w in cpu1)
+    runs = sum(r["summary"]["bench_run_thread_cpu_s"] for r in records.values()
+               if "summary" in r)
     return {"wall": wall, "cpu": worker + client, "worker_cpu": worker, "client_cpu": client,
+            "run_cpu": runs,
             "workers": workers_up, "failed": sum(1 for r in records.values() if "error" in r)}
 
 
@@ -168,11 +186,13 @@ def main() -> None:
                     anchors[name] = res["wall"]
                 ratio = anchors[anchor_name] / res["wall"]
                 ratios.setdefault(name, []).append(ratio)
-                split = (f" (workers {res['worker_cpu'] / n:.2f} + client "
-                         f"{res['client_cpu'] / n:.2f})" if "worker_cpu" in res else "")
+                split = (f" = runs {res['run_cpu'] / n:.2f} + worker housekeeping "
+                         f"{(res['worker_cpu'] - res['run_cpu']) / n:.2f} + client "
+                         f"{res['client_cpu'] / n:.2f}" if "worker_cpu" in res else
+                         f" (runs {res['run_cpu'] / n:.2f})")
                 print(f"  {name:33s} {res['wall']:6.1f} s  {n / res['wall']:.3f} points/s  "
-                      f"CPU {res['cpu'] / n:.2f} s/point{split}  ratio {ratio:.2f}x  "
-                      f"[load {load0} -> {_load()}]")
+                      f"ratio {ratio:.2f}x  [load {load0} -> {_load()}]\n"
+                      f"  {'':33s} CPU per point {res['cpu'] / n:.2f} s{split}")
     if args.repeats > 1:
         print("median ratios: " + ", ".join(
             f"{name} {statistics.median(r):.2f}x" for name, r in ratios.items()
