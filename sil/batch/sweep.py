@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 from datetime import UTC, datetime
@@ -10,8 +11,33 @@ from pathlib import Path
 from sil.batch import table
 from sil.batch.engine import Engine, json_safe, machine_info
 from sil.batch.spec import SweepSpec
+from sil.rig.config import RunConfig
 
 DEFAULT_PLOT_METRICS = ("max_lateral_error_m", "max_yaw_rate_error_deg_s", "peak_sideslip_deg")
+
+
+@functools.cache
+def _default_maneuver(name: str) -> tuple[float, float]:
+    """(duration [s], speed [m/s]) of a maneuver as built by default (maneuver cache)."""
+    from sil.scenario import cache as maneuver_cache
+
+    man = maneuver_cache.build(name)
+    return man.duration_s, man.speed_mps
+
+
+def expected_duration_s(cfg: RunConfig) -> float:
+    """Simulated time of a point, for running the longest first (a shorter tail when the
+    last points finish): a course maneuver takes its default duration scaled by speed,
+    a free-length one its ``duration_s``. 0 when it cannot be told (the order only)."""
+    from sil.rig.run import FREE_LENGTH
+
+    try:
+        duration_s, speed_mps = _default_maneuver(cfg.maneuver)
+    except Exception:  # an unusual point still runs; it just has no place in the order
+        return 0.0
+    if cfg.maneuver in FREE_LENGTH:
+        return float(cfg.duration_s) if cfg.duration_s is not None else duration_s
+    return duration_s * speed_mps / cfg.speed_mps if cfg.speed_mps > 0 else duration_s
 
 
 def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None,
@@ -38,7 +64,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None,
         try:
             engine.expect(spec.configs)
             for i, cfg in enumerate(spec.configs):
-                engine.add(cfg, tag=i)
+                engine.add(cfg, tag=i, priority=round(1000 * expected_duration_s(cfg)))
             for i, rec in engine.completed():
                 records[i] = rec
         except KeyboardInterrupt:

@@ -211,3 +211,18 @@ def test_quiet_shutdown_stops_heartbeats_and_drops_only_that_log() -> None:
         assert log.filter(rec("Unexpected exception during heartbeat. Closing worker."))
     finally:
         log.filters[:] = before
+
+
+def test_expected_duration_is_the_built_maneuvers() -> None:
+    """The longest-first order of a sweep uses the duration the run will have: against
+    the maneuver actually built for the point (course maneuvers scale with speed)."""
+    from sil.batch.params import point_config
+    from sil.batch.sweep import expected_duration_s
+    from sil.rig.run import build_maneuver
+
+    for params in ({"maneuver": "dlc", "speed": 60}, {"maneuver": "dlc", "speed": 97.5},
+                   {"maneuver": "slalom", "speed": 70}, {"maneuver": "step-yaw"},
+                   {"maneuver": "circle", "duration": 12.5}):
+        cfg = point_config(params)
+        assert expected_duration_s(cfg) == pytest.approx(build_maneuver(cfg).duration_s,
+                                                         rel=0.02), params
