@@ -160,8 +160,13 @@ def run_point(cfg_dict: dict, runner: str, post: str | None, keep_files: bool,
     version = process_code_version()
     direct = (store is not None and store["version"] == version
               and sees_probe(store["probe"], store["token"]))
-    out = (part_dir(Path(store["dir"]), store["key"]) if direct
-           else Path(tempfile.mkdtemp(prefix="sil-point-")))
+    out = None
+    if direct:
+        try:
+            out = part_dir(Path(store["dir"]), store["key"])
+        except OSError:  # seen but not writable here: send the files instead
+            direct = False
+    out = out or Path(tempfile.mkdtemp(prefix="sil-point-"))
     try:
         cfg = config_from_dict(cfg_dict)
         summary = resolve(runner)(cfg, out)
