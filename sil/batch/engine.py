@@ -508,7 +508,8 @@ class Engine:
         files = result.get("files") or {}
         for name, data in files.items():
             (part / name).write_bytes(data)
-        summary = commit_entry(self.cache_dir, key, part, cfg.as_dict(), self.version,
+        # the entry's summary names its folder absolutely, as a worker writing it does
+        summary = commit_entry(self.cache_dir.resolve(), key, part, cfg.as_dict(), self.version,
                                result["summary"], result.get("extra"), self.post,
                                result.get("wall_s"), result.get("host"), self.keep_files)
         return summary
