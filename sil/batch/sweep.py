@@ -29,7 +29,7 @@ def expected_duration_s(cfg: RunConfig) -> float:
     """Simulated time of a point, for running the longest first (a shorter tail when the
     last points finish): a course maneuver takes its default duration scaled by speed,
     a free-length one its ``duration_s``. 0 when it cannot be told (the order only)."""
-    from sil.rig.run import FREE_LENGTH
+    from sil.rig.validate import FREE_LENGTH
 
     try:
         duration_s, speed_mps = _default_maneuver(cfg.maneuver)
