@@ -108,6 +108,18 @@ class EcuCore:
             return
         self.receiver.feed(msg)
 
+    def feed_all(self, msgs: list[can.Message]) -> None:
+        """``feed`` each frame of a burst in order (one call per burst; tested equal)."""
+        command_ids = self._command_ids
+        heard = self.feedback.heard
+        rx_feed = self.receiver.feed
+        clock = self.clock
+        for msg in msgs:
+            if msg.arbitration_id in command_ids:
+                heard(msg, clock())
+            else:
+                rx_feed(msg)
+
     def _inputs_ok(self, now: float) -> tuple[bool, Sensors | None]:
         sensors = self.receiver.value()
         if sensors is None:

@@ -101,6 +101,32 @@ class LockstepBus(VirtualBus):
                 rx = received_copy(msg)
             bus_queue.append(rx)
 
+    def send_all(self, msgs: list[can.Message], t: float) -> None:
+        """Stamp each frame with ``t`` and ``send`` it, in order, in one call (the
+        frames' trip as ``send`` makes it; tested equal)."""
+        self._check_if_open()
+        own = self.queue
+        others = [q for q in self.channel if q is not own]
+        copy = received_copy
+        for msg in msgs:
+            msg.timestamp = t
+            if others:
+                rx = copy(msg)
+                for bus_queue in others:
+                    bus_queue.append(rx)
+        self.sent += len(msgs)
+
+
+def send_burst(bus: can.BusABC, msgs: list[can.Message], t: float) -> None:
+    """Put ``msgs`` on ``bus`` stamped ``t``: a lockstep bus takes the burst at once, a
+    wrapped one (frame faults) frame by frame so its faults act as on a real send."""
+    if isinstance(bus, LockstepBus):
+        bus.send_all(msgs, t)
+        return
+    for msg in msgs:
+        msg.timestamp = t
+        bus.send(msg)
+
 
 def received_copy_reference(msg: can.Message) -> can.Message:
     """The frame as a receiver gets it off the virtual wire: the sender's fields, a copy
@@ -254,8 +280,7 @@ def run_lockstep(
                 clock.t = t_k
                 sensor_frames = plant_core.publish(t_k)  # the car keeps rolling after a kill
                 if t_k < t_kill_plant:
-                    for frame in sensor_frames:
-                        send(plant_bus, frame, t_k)
+                    send_burst(plant_bus, sensor_frames, t_k)
                 foreign_turn(t_k)
                 frames += log_wire()
                 if k == n_cycles:
@@ -264,8 +289,7 @@ def run_lockstep(
                 if first_cycle_unix_s is None:
                     first_cycle_unix_s = time.time()
                 if t_k < t_kill_ecu:
-                    for msg in received(ecu_bus):
-                        core.feed(msg)
+                    core.feed_all(received(ecu_bus))
                     result = core.cycle(now=clock.t, overrun_last_cycle=overran)
                     delay_s = overrun(k, t_k) if overrun is not None else 0.0
                     t_done = clock.t + delay_s  # virtual time: compute itself takes none
@@ -276,8 +300,7 @@ def run_lockstep(
                         sent = core.discard(result)
                     else:
                         sent = core.release(result, clock.t)
-                    for frame in sent:
-                        send(ecu_bus, frame, t_done)
+                    send_burst(ecu_bus, sent, t_done)
                     ecu_rows.append(cycle_row(result, clock.t, t_done, overran))
                 foreign_turn(clock.t)
                 frames += log_wire()
@@ -285,8 +308,7 @@ def run_lockstep(
                 plant_core.integrate_to(t_cmd)
                 clock.t = t_cmd
                 if t_k < t_kill_plant:
-                    for msg in received(plant_bus):
-                        plant_core.receive(msg, t_cmd)
+                    plant_core.receive_all(received(plant_bus), t_cmd)
                 plant_core.integrate_to(t_k + period_s)
         finally:
             gc.unfreeze()

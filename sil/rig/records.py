@@ -147,10 +147,49 @@ class BusLogWriter(can.BLFWriter):
         if self._buffer_size >= self.max_container_size:
             self._flush()
 
-    def log(self, msgs: list[can.Message]) -> None:
-        """Log frames in order (what one drain of the logger's bus returned)."""
+    def log_reference(self, msgs: list[can.Message]) -> None:
+        """Log frames in order, one ``on_message_received`` each (``log``'s oracle)."""
         for msg in msgs:
             self.on_message_received(msg)
+
+    def log(self, msgs: list[can.Message]) -> None:
+        """Log frames in order (what one drain of the logger's bus returned).
+
+        ``on_message_received``'s fast path unrolled into one loop over the frames (the
+        same bytes and bookkeeping; tested equal to ``log_reference``).
+        """
+        pack = _BLF_CAN_OBJECT.pack
+        size = _BLF_CAN_OBJECT.size
+        ext_flag = _blf.CAN_MSG_EXT
+        remote_flag = _blf.REMOTE_FLAG
+        dir_flag = _blf.DIR
+        kind = _blf.CAN_MESSAGE
+        nans = _blf.TIME_ONE_NANS
+        channel = self.channel
+        limit = self.max_container_size
+        for msg in msgs:
+            if msg.is_error_frame or msg.is_fd or msg.channel is not None:
+                self.on_message_received(msg)
+                continue
+            timestamp = msg.timestamp
+            start = self.start_timestamp
+            if start is None:
+                start = self.start_timestamp = int(timestamp * 1000) / 1000
+            self.stop_timestamp = timestamp
+            ns = int((timestamp - start) * 1e9)
+            arb_id = msg.arbitration_id
+            if msg.is_extended_id:
+                arb_id |= ext_flag
+            flags = remote_flag if msg.is_remote_frame else 0
+            if not msg.is_rx:
+                flags |= dir_flag
+            self._buffer.append(pack(
+                b"LOBJ", _BLF_HEADER_SIZE, 1, size, kind, nans, 0, 0, ns if ns > 0 else 0,
+                channel, flags, msg.dlc, arb_id, bytes(msg.data)))
+            self._buffer_size += size
+            self.object_count += 1
+            if self._buffer_size >= limit:
+                self._flush()
 
 
 @dataclass

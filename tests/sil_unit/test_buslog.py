@@ -81,3 +81,19 @@ def test_background_write_failure_is_raised_at_stop(tmp_path: Path, monkeypatch)
     with pytest.raises(OSError, match="disk full"):
         writer.stop()
     assert writer.file.closed
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(frame(), max_size=60), st.integers(1, 9))
+def test_log_equals_its_reference(tmp_path_factory, msgs, burst) -> None:
+    """``log`` (the unrolled loop) against ``log_reference`` (one ``on_message_received``
+    per frame), in bursts, with a small container so flushes happen mid-burst."""
+    tmp = tmp_path_factory.mktemp("blflog")
+    msgs.sort(key=lambda m: m.timestamp)
+    out = []
+    for name, method in (("fast", BusLogWriter.log), ("ref", BusLogWriter.log_reference)):
+        with BusLogWriter(tmp / f"{name}.blf", max_container_size=300) as writer:
+            for k in range(0, len(msgs), burst):
+                method(writer, msgs[k:k + burst])
+        out.append((tmp / f"{name}.blf").read_bytes())
+    assert out[0] == out[1]
