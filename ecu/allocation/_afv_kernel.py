@@ -339,3 +339,31 @@ def afv_kernel(
             vertices[w, i, 1] = hy[nh - 1]
         interior[w, 0] = sx / nh
         interior[w, 1] = sy / nh
+
+
+@njit(cache=True)
+def afv_kernel_guarded(
+    torque_in: np.ndarray, steer_in: np.ndarray, omega_in: np.ndarray, fx_prev_in: np.ndarray,
+    vx: float, vy: float, yaw_rate: float, dt: float, mu: float, params: np.ndarray,
+    x_m: np.ndarray, y_m: np.ndarray, kap: np.ndarray, alp: np.ndarray, normals: np.ndarray,
+    offsets: np.ndarray, vertices: np.ndarray, interior: np.ndarray, krange: np.ndarray,
+    arange_: np.ndarray, degenerate: np.ndarray,
+) -> None:
+    """:func:`afv_kernel` behind the input guards of ``AfvConstraint.prepare``: a non-finite
+    wheel value or body speed becomes 0, a non-finite or non-positive period 0.01 s."""
+    torque = np.empty(4)
+    steer = np.empty(4)
+    omega = np.empty(4)
+    fx_prev = np.empty(4)
+    for w in range(4):
+        torque[w] = torque_in[w] if math.isfinite(torque_in[w]) else 0.0
+        steer[w] = steer_in[w] if math.isfinite(steer_in[w]) else 0.0
+        omega[w] = omega_in[w] if math.isfinite(omega_in[w]) else 0.0
+        fx_prev[w] = fx_prev_in[w] if math.isfinite(fx_prev_in[w]) else 0.0
+    vx = vx if math.isfinite(vx) else 0.0
+    vy = vy if math.isfinite(vy) else 0.0
+    yaw_rate = yaw_rate if math.isfinite(yaw_rate) else 0.0
+    dt = dt if math.isfinite(dt) else 0.01
+    dt = dt if dt > 0.0 else 0.01
+    afv_kernel(torque, steer, omega, fx_prev, vx, vy, yaw_rate, dt, mu, params, x_m, y_m,
+               kap, alp, normals, offsets, vertices, interior, krange, arange_, degenerate)

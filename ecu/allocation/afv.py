@@ -41,7 +41,8 @@ import numpy as np
 from ecu.calibration import Calibration
 
 from ..tire import KAPPA_FLOOR, brush_forces
-from ._afv_kernel import afv_kernel
+from ._afv_kernel import afv_kernel_guarded
+from ._qp_kernel import scale_vertices
 from .afv_constants import (
     AREA_MIN,
     EDGE_FRACTIONS,
@@ -62,6 +63,16 @@ def _finite(x: object, n: int = 4) -> np.ndarray:
     if not math.isfinite(sum(a.tolist())) and not np.isfinite(a).all():
         a = np.where(np.isfinite(a), a, 0.0)
     return a if a.flags.c_contiguous else np.ascontiguousarray(a)
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _c4(x: object) -> np.ndarray:
+    """x as a contiguous float64 (4,) array (x itself when it already is one)."""
+    if type(x) is np.ndarray and x.shape == (4,) and x.dtype == _F64 and x.flags.c_contiguous:
+        return x
+    return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(4))
 
 
 def _finite_scalar(x: float, default: float = 0.0) -> float:
@@ -374,11 +385,11 @@ class AfvConstraint(ConstraintSet):
         if inputs is None:
             raise ValueError("the afv constraint set needs ConstraintInputs every cycle")
         inp = inputs
-        dt = _finite_scalar(inp.period_s, 0.01)
-        afv_kernel(
-            _finite(inp.torque_nm), _finite(inp.steer_rad), _finite(inp.wheel_speed_rad_s),
-            _finite(inp.fx_prev_n), _finite_scalar(inp.vx_mps), _finite_scalar(inp.vy_mps),
-            _finite_scalar(inp.yaw_rate_rad_s), dt if dt > 0.0 else 0.01, float(mu),
+        # the kernel replaces non-finite values itself; only shape and type are fixed here
+        afv_kernel_guarded(
+            _c4(inp.torque_nm), _c4(inp.steer_rad), _c4(inp.wheel_speed_rad_s),
+            _c4(inp.fx_prev_n), float(inp.vx_mps), float(inp.vy_mps),
+            float(inp.yaw_rate_rad_s), float(inp.period_s), float(mu),
             self._params, self.x_m, self.y_m, self._kappa, self._alpha, self.normals,
             self.offsets, self._vertices, self.interior, self.kappa_range, self.alpha_range,
             self.degenerate,
@@ -433,3 +444,6 @@ class AfvConstraint(ConstraintSet):
 
     def polygons(self) -> np.ndarray:
         return self._vertices.copy()
+
+    def scaled_polygons(self, scale: np.ndarray) -> np.ndarray:
+        return scale_vertices(self._vertices, scale)

@@ -25,7 +25,7 @@ import numpy as np
 from ecu.calibration import Calibration
 from ecu.numeric import all_finite
 
-from ._qp_kernel import build_qp
+from ._qp_kernel import assemble_rows, sanitise_and_build_qp
 from .afv import AfvConstraint
 from .constraints import (
     BoxConstraint,
@@ -96,6 +96,17 @@ def _finite_sum(a: np.ndarray) -> bool:
     return math.isfinite(sum(a.tolist()))
 
 
+def _as_f64(x: object, n: int) -> np.ndarray | None:
+    """x itself if it is a contiguous float64 (n,) array (the controller's cycle), else None."""
+    if (type(x) is np.ndarray and x.shape == (n,) and x.dtype == _F64
+            and x.flags.c_contiguous):
+        return x
+    return None
+
+
+_F64 = np.dtype(np.float64)
+
+
 def _finite4(x: object, default: float) -> np.ndarray:
     """A new float (4,) array of x, non-finite entries (or a wrong size) set to default."""
     a = np.array(x, dtype=float).reshape(-1)
@@ -145,22 +156,15 @@ class Allocator:
         self._scale = np.ones(8)
         self._tau = np.zeros(8)
         self._u_prev = np.zeros(8)
-        # G's only non-zeros: wheel w's K rows in columns 2w (n_x) and 2w + 1 (n_y). In the
-        # Fortran-ordered G, element (w K + j, 2w) sits at w (K + 2m) + j: two strided (4, K)
-        # views write the normals with a plain copy (no fancy indexing per cycle).
-        item = self._G.itemsize
-        strides = ((k + 2 * m) * item, item)
-        self._gx = np.lib.stride_tricks.as_strided(self._G, shape=(4, k), strides=strides)
-        self._gy = np.lib.stride_tricks.as_strided(
-            self._G[:, 1:], shape=(4, k), strides=strides
-        )
+        self._d = np.zeros(3)
+        self._steer = np.zeros(4)
+        self._fz = np.zeros(4)
+        self._fp = np.zeros(8)
 
     # -- helpers --------------------------------------------------------------------------
     def _assemble_constraints(self) -> None:
         cs = self.constraint
-        self._gx[...] = cs.normals[..., 0]
-        self._gy[...] = cs.normals[..., 1]
-        self._h[:] = cs.offsets.reshape(-1)
+        assemble_rows(cs.normals, cs.offsets, self._G, self._h)
 
     def _sanitise_mu(self, mu: float) -> float:
         mu = float(mu)
@@ -180,28 +184,30 @@ class Allocator:
     ) -> AllocationResult:
         """Allocate demand [sum Fx N, sum Fy N, sum Mz Nm] to eight wheel-frame tire forces."""
         t0 = time.perf_counter()
-        d = np.array(demand, dtype=float).reshape(3)
-        if not _finite_sum(d):
-            d[~np.isfinite(d)] = 0.0
-        steer = _finite4(steer_rad, 0.0)
         mu = self._sanitise_mu(mu)
-        fz = np.maximum(_finite4(fz_hat, self._fz_min), self._fz_min)
-        fp = np.array(f_prev, dtype=float).reshape(8)
-        if not _finite_sum(fp):
-            fp[~np.isfinite(fp)] = 0.0
-
+        vx = float(inputs.vx_mps) if inputs is not None else 0.0
+        d_in = _as_f64(demand, 3)
+        steer_in = _as_f64(steer_rad, 4)
+        fz_in = _as_f64(fz_hat, 4)
+        fp_in = _as_f64(f_prev, 8)
+        if d_in is None or steer_in is None or fz_in is None or fp_in is None:
+            # not the cycle's float arrays: the general conversion (same guards)
+            d_in = np.array(demand, dtype=float).reshape(3)
+            steer_in = _finite4(steer_rad, 0.0)
+            fz_in = _finite4(fz_hat, self._fz_min)
+            fp_in = np.array(f_prev, dtype=float).reshape(8)
         scale = self._scale
         M = self.M
         u_prev = self._u_prev
-        vx = float(inputs.vx_mps) if inputs is not None else 0.0
-        if not math.isfinite(vx):
-            vx = 0.0
-        # effectiveness_matrix, force_time_constants and objective.build in one kernel
+        fz = self._fz
+        # input guards, effectiveness_matrix, force_time_constants and objective.build in
+        # one kernel
         obj = self.objective
-        build_qp(d, steer, fz, mu, fp, vx, self._a, self._b, self._track, self._dinv,
-                 self._relax_x, self._relax_y, *self._taus, self._brake_from_n, obj.q, obj.rho,
-                 obj.rate_gain,
-                 M, self._ms, self._ds, scale, u_prev, self._tau, self._P, self._c)
+        sanitise_and_build_qp(
+            d_in, steer_in, fz_in, fp_in, mu, vx, self._fz_min, self._a, self._b, self._track,
+            self._dinv, self._relax_x, self._relax_y, *self._taus, self._brake_from_n, obj.q,
+            obj.rho, obj.rate_gain, self._d, self._steer, fz, self._fp,
+            M, self._ms, self._ds, scale, u_prev, self._tau, self._P, self._c)
         cs = self.constraint
         cs.prepare(fz, mu, inputs)
         self._assemble_constraints()
@@ -242,9 +248,7 @@ class Allocator:
             if not all_finite(u.tolist()):
                 u = np.zeros(8)
         f = u * scale
-        polys = cs.polygons()
-        if polys is not None:
-            polys = polys * scale[0::2, None, None]
+        polys = cs.scaled_polygons(scale)
         t2 = time.perf_counter()
         return AllocationResult(
             f=f,

@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._qp_kernel import halfplane_violation, scale_vertices
+
 
 def _zeros4() -> np.ndarray:
     return np.zeros(4)
@@ -78,8 +80,18 @@ class ConstraintSet(ABC):
         """(4, K, 2) polygon vertices in scaled coordinates for plots, or None."""
         return None
 
+    def scaled_polygons(self, scale: np.ndarray) -> np.ndarray | None:
+        """``polygons()`` in newtons: wheel w's vertices times scale[2 w] (a new array)."""
+        p = self.polygons()
+        return None if p is None else p * scale[0::2, None, None]
+
     def violation(self, u: np.ndarray) -> float:
         """Largest constraint violation of the scaled iterate u (8,), <= 0 when feasible."""
+        return float(halfplane_violation(self.normals, self.offsets,
+                                         np.ascontiguousarray(u, dtype=np.float64).reshape(8)))
+
+    def violation_reference(self, u: np.ndarray) -> float:
+        """``violation`` in numpy (readable; the compiled kernel's oracle)."""
         uv = u.reshape(4, 2)
         n = self.normals
         r = n[..., 0] * uv[:, 0:1]
@@ -116,12 +128,16 @@ class BoxConstraint(ConstraintSet):
         self.normals[:] = n
         self.offsets[:] = 1.0
         self._vertices = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+        self._wheel_vertices = self.polygons()
 
     def prepare(self, fz_hat: np.ndarray, mu: float, inputs: ConstraintInputs | None) -> None:
         """Fixed in scaled coordinates: nothing to do per cycle."""
 
     def polygons(self) -> np.ndarray:
         return np.broadcast_to(self._vertices, (4, 4, 2)).copy()
+
+    def scaled_polygons(self, scale: np.ndarray) -> np.ndarray:
+        return scale_vertices(self._wheel_vertices, scale)
 
 
 class OctagonConstraint(ConstraintSet):
@@ -143,12 +159,16 @@ class OctagonConstraint(ConstraintSet):
         self.offsets[:] = h
         ang = 2.0 * math.pi * np.arange(8) / 8
         self._vertices = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        self._wheel_vertices = self.polygons()
 
     def prepare(self, fz_hat: np.ndarray, mu: float, inputs: ConstraintInputs | None) -> None:
         """Fixed in scaled coordinates: nothing to do per cycle."""
 
     def polygons(self) -> np.ndarray:
         return np.broadcast_to(self._vertices, (4, 8, 2)).copy()
+
+    def scaled_polygons(self, scale: np.ndarray) -> np.ndarray:
+        return scale_vertices(self._wheel_vertices, scale)
 
 
 class CircleConstraint(ConstraintSet):
