@@ -9,7 +9,6 @@ Pure code, no I/O; the controller keeps its own time as cycle x period.
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from dataclasses import dataclass, field
@@ -29,6 +28,8 @@ from ecu.numeric import all_finite
 from ecu.options import Options
 from ecu.reference import Reference
 from ecu.safety.limiter import Limiter
+
+from ._step_kernel import moving_mean, sanitise_arrays, wheel_inputs
 
 # Plausibility windows for the sanitiser: a value outside (or non-finite) is replaced by the
 # last good one and reported. Wide enough never to clip a real manoeuvre.
@@ -55,7 +56,15 @@ _ARRAY_RANGES: tuple[tuple[str, float, float], ...] = (
     ("wheel_load_n", 0.0, 5.0e4),
 )
 
-_ARRAY_FIELDS = frozenset(name for name, _, _ in _ARRAY_RANGES)
+_ARRAY_NAMES = tuple(name for name, _, _ in _ARRAY_RANGES)
+_ARRAY_FIELDS = frozenset(_ARRAY_NAMES)
+_F64 = np.dtype(np.float64)
+
+
+def _is_c4(a: object) -> bool:
+    """A contiguous float64 (4,) array: what the compiled helpers take as they are."""
+    return (type(a) is np.ndarray and a.shape == (4,) and a.dtype == _F64
+            and a.flags.c_contiguous)
 
 
 @dataclass
@@ -97,12 +106,44 @@ class _Sanitiser:
 
     def __init__(self, cal: Calibration) -> None:
         self.cal = cal
+        self._bounds = np.array([[lo, hi] for _, lo, hi in _ARRAY_RANGES])
         self.reset()
 
     def reset(self) -> None:
         self.good = Sensors(wheel_load_n=static_loads(self.cal))
 
     def apply(self, s: Sensors) -> tuple[Sensors, tuple[str, ...]]:
+        """The held frame with every plausible value of s taken over, and the fields that
+        were not (same result as ``apply_reference``; the wheel arrays by one kernel)."""
+        sd = getattr(s, "__dict__", None)
+        if sd is None:
+            return self.apply_reference(s)
+        good = self.good
+        gd = good.__dict__
+        faults: list[str] = []
+        for name, lim in _SCALAR_RANGES:
+            v = sd[name] if name in sd else getattr(s, name)
+            if type(v) is not float:
+                try:
+                    v = float(v)
+                except (TypeError, ValueError):
+                    v = math.nan
+            if -lim <= v <= lim:  # False for NaN
+                gd[name] = v
+            else:
+                faults.append(name)
+        arrays = [sd.get(name) for name in _ARRAY_NAMES]
+        if all(_is_c4(a) for a in arrays):
+            mask = sanitise_arrays(*arrays, *[gd[name] for name in _ARRAY_NAMES],
+                                   self._bounds)
+            if mask:
+                faults.extend(n for k, n in enumerate(_ARRAY_NAMES) if mask >> k & 1)
+        else:
+            self._arrays_reference(s, faults)
+        return good, tuple(faults)
+
+    def apply_reference(self, s: Sensors) -> tuple[Sensors, tuple[str, ...]]:
+        """``apply`` field by field in plain Python and numpy (readable; the oracle)."""
         good = self.good
         faults: list[str] = []
         for name, lim in _SCALAR_RANGES:
@@ -115,6 +156,11 @@ class _Sanitiser:
                 setattr(good, name, fv)
             else:
                 faults.append(name)
+        self._arrays_reference(s, faults)
+        return good, tuple(faults)
+
+    def _arrays_reference(self, s: Sensors, faults: list[str]) -> None:
+        good = self.good
         for name, lo, hi in _ARRAY_RANGES:
             arr = getattr(s, name)
             try:
@@ -126,15 +172,10 @@ class _Sanitiser:
                 faults.append(name)
                 continue
             dst = getattr(good, name)
-            # fast path in plain floats (tiny arrays: numpy ufuncs cost more than the work)
-            v0, v1, v2, v3 = a.tolist()
-            if lo <= v0 <= hi and lo <= v1 <= hi and lo <= v2 <= hi and lo <= v3 <= hi:
-                dst[:] = a  # every element plausible (False for NaN above)
-                continue
             ok = (a >= lo) & (a <= hi)  # False for NaN
             dst[ok] = a[ok]
-            faults.append(name)
-        return good, tuple(faults)
+            if not ok.all():
+                faults.append(name)
 
 
 def slow_sensor_fields() -> dict[str, int]:
@@ -165,19 +206,30 @@ class _SlowSignals:
         self.reset()
 
     def reset(self) -> None:
-        self._hist: dict[str, list[np.ndarray]] = {name: [] for name in self.fields}
+        self._hist = {name: np.zeros((n, 4)) for name, n in self.fields.items()}
+        self._count = dict.fromkeys(self.fields, 0)
 
     def apply(self, s: Sensors) -> Sensors:
+        """A shallow copy of s with each slow field replaced by its moving mean (a new
+        array; same result as ``apply_reference``)."""
         if not self.fields:
             return s
-        out = copy.copy(s)
-        for name, n in self.fields.items():
-            hist = self._hist[name]
-            hist.append(np.array(getattr(s, name), dtype=float))
-            if len(hist) > n:
-                del hist[0]
-            setattr(out, name, sum(hist[1:], hist[0]) / len(hist))
+        out = object.__new__(type(s))
+        out.__dict__.update(s.__dict__)
+        hist, count = self._hist, self._count
+        for name in self.fields:
+            x = getattr(s, name)
+            if not _is_c4(x):
+                x = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(4))
+            mean = np.empty(4)
+            count[name] = moving_mean(hist[name], count[name], x, mean)
+            setattr(out, name, mean)
         return out
+
+    @staticmethod
+    def mean_reference(history: list[np.ndarray]) -> np.ndarray:
+        """The moving mean of the held samples (oldest first), in numpy: the kernel's oracle."""
+        return sum(history[1:], history[0]) / len(history)
 
 
 class _LowPass:
@@ -227,6 +279,8 @@ class Controller:
         self._iw_over_r = cal.wheel_inertia_kgm2 / cal.wheel_radius_m
         self._inv_r = 1.0 / cal.wheel_radius_m
         self._M = np.zeros((3, 8))
+        self._steer_now = np.zeros(4)
+        self._fx_now = np.zeros(4)
         self.reset()
 
     def reset(self) -> None:
@@ -268,21 +322,22 @@ class Controller:
         t3 = clock()
 
         # road-wheel angle as the ECU knows it: with "ff" it adds the predicted bump steer
-        if opts.steering == "ff":
-            steer_now = s.steer_rad + self._bump * s.susp_travel_m
-        else:
-            steer_now = s.steer_rad.copy()
+        # (s.steer_rad + bump * s.susp_travel_m). And the tire's longitudinal force now, for
+        # the wheel dynamics of the AFV slip window: quasi-static from the measured torque
+        # (the wheel spinning up with the car), (torque - I_w / r a_x) / r, not the last
+        # allocation, which a lagging or rate-limited actuator has not delivered (with it
+        # the window jumped by the undelivered part and the allocation with it, every other
+        # period). The sanitised arrays are contiguous float64 (4,), as the kernel takes them.
+        steer_now = self._steer_now
+        wheel_inputs(s.steer_rad, self._bump, s.susp_travel_m, s.torque_nm, s.ax_mps2,
+                     self._iw_over_r, self._inv_r, opts.steering == "ff", steer_now,
+                     self._fx_now)
         ci = self._ci
         ci.torque_nm = s.torque_nm
         ci.steer_rad = steer_now
         ci.wheel_speed_rad_s = s.wheel_speed_rad_s
         ci.vx_mps, ci.vy_mps, ci.yaw_rate_rad_s = s.vx_mps, s.vy_mps, s.yaw_rate_rad_s
-        # the tire's longitudinal force now, for the wheel dynamics of the AFV slip window:
-        # quasi-static from the measured torque (the wheel spinning up with the car), not
-        # the last allocation, which a lagging or rate-limited actuator has not delivered
-        # (with it the window jumped by the undelivered part and the allocation with it,
-        # every other period)
-        ci.fx_prev_n = (s.torque_nm - self._iw_over_r * s.ax_mps2) * self._inv_r
+        ci.fx_prev_n = self._fx_now
         ci.fz_hat = fz_hat
         ci.mu = mu
         res = self.allocator.solve(demand, steer_now, fz_hat, mu, self._f_prev, ci)
