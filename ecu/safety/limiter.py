@@ -36,7 +36,13 @@ def _clamp(x: int, lo: int, hi: int) -> int:
     return lo if x < lo else hi if x > hi else x
 
 
+_F64 = np.dtype(np.float64)
+_DEG2RAD = math.pi / 180.0  # math.radians' factor: radians(x) == x * _DEG2RAD, bit for bit
+
+
 def _as4(values: ArrayLike4, what: str) -> list[float]:
+    if type(values) is np.ndarray and values.shape == (4,) and values.dtype == _F64:
+        return values.tolist()
     arr = np.asarray(values, dtype=float).reshape(-1)
     if arr.shape != (4,):
         raise ValueError(f"{what} must have 4 elements (FL, FR, RL, RR), got {arr.shape}")
@@ -75,10 +81,11 @@ class Limiter:
         return _clamp(_clamp(target, prev - rate_raw, prev + rate_raw), -max_raw, max_raw)
 
     def _commands(self) -> Commands:
-        t2nm, s2rad = limits.torque_raw_to_nm, limits.steer_raw_to_rad
+        # limits.torque_raw_to_nm / steer_raw_to_rad, element by element: raw * LSB and
+        # radians(raw * LSB) (the test suite checks every raw value in range against them)
         return Commands(
-            torque_nm=np.array([t2nm(r) for r in self.torque_raw]),
-            steer_rad=np.array([s2rad(r) for r in self.steer_raw]),
+            torque_nm=np.array(self.torque_raw, dtype=float) * limits.TORQUE_LSB_NM,
+            steer_rad=np.array(self.steer_raw, dtype=float) * limits.STEER_LSB_DEG * _DEG2RAD,
         )
 
     def apply(
@@ -97,20 +104,63 @@ class Limiter:
         st = _as4(steer_rad, "steer_rad")
         tmax, trate = limits.TORQUE_MAX_RAW, limits.TORQUE_RATE_RAW
         smax, srate = limits.STEER_MAX_RAW, limits.STEER_RATE_RAW
-        torque_target, steer_target, step = self._torque_target, self._steer_target, self._step
+        t_bound, s_bound = 2 * tmax, 2 * smax
+        t2raw, s2raw = limits.torque_nm_to_raw, limits.steer_rad_to_raw
+        isfinite = math.isfinite
         torque_raw, steer_raw = self.torque_raw, self.steer_raw
+        # _torque_target / _steer_target and _step, written out per wheel
         for i in range(4):
-            t = torque_target(tq[i])
+            v = tq[i]
+            if isfinite(v):
+                t = t2raw(-1e9 if v < -1e9 else 1e9 if v > 1e9 else v)
+                t = -t_bound if t < -t_bound else t_bound if t > t_bound else t
+            else:
+                self.non_finite_inputs += 1
+                t = 0  # ramp toward 0 at the rate limit
+            p = torque_raw[i]
+            t = p - trate if t < p - trate else p + trate if t > p + trate else t
+            torque_raw[i] = -tmax if t < -tmax else tmax if t > tmax else t
+            v = st[i]
+            p = steer_raw[i]
+            if isfinite(v):
+                r = s2raw(-1e3 if v < -1e3 else 1e3 if v > 1e3 else v)
+                r = -s_bound if r < -s_bound else s_bound if r > s_bound else r
+            else:
+                self.non_finite_inputs += 1
+                r = p  # hold
+            r = p - srate if r < p - srate else p + srate if r > p + srate else r
+            steer_raw[i] = -smax if r < -smax else smax if r > smax else r
+        return self._commands()
+
+    def apply_reference(
+        self, torque_nm: ArrayLike4 | Commands, steer_rad: ArrayLike4 | None = None
+    ) -> Commands:
+        """``apply`` through the helper functions, one call per rule (readable; the oracle)."""
+        if isinstance(torque_nm, Commands):
+            commands = torque_nm
+            torque_nm, steer_rad = commands.torque_nm, commands.steer_rad
+        if steer_rad is None:
+            raise ValueError("steer_rad is required")
+        tq = _as4(torque_nm, "torque_nm")
+        st = _as4(steer_rad, "steer_rad")
+        tmax, trate = limits.TORQUE_MAX_RAW, limits.TORQUE_RATE_RAW
+        smax, srate = limits.STEER_MAX_RAW, limits.STEER_RATE_RAW
+        for i in range(4):
+            t = self._torque_target(tq[i])
             if t is None:
                 self.non_finite_inputs += 1
                 t = 0  # ramp toward 0 at the rate limit
-            torque_raw[i] = step(t, torque_raw[i], tmax, trate)
-            s = steer_target(st[i])
+            self.torque_raw[i] = self._step(t, self.torque_raw[i], tmax, trate)
+            s = self._steer_target(st[i])
             if s is None:
                 self.non_finite_inputs += 1
-                s = steer_raw[i]  # hold
-            steer_raw[i] = step(s, steer_raw[i], smax, srate)
-        return self._commands()
+                s = self.steer_raw[i]  # hold
+            self.steer_raw[i] = self._step(s, self.steer_raw[i], smax, srate)
+        t2nm, s2rad = limits.torque_raw_to_nm, limits.steer_raw_to_rad
+        return Commands(
+            torque_nm=np.array([t2nm(r) for r in self.torque_raw]),
+            steer_rad=np.array([s2rad(r) for r in self.steer_raw]),
+        )
 
     def safe_output(self) -> Commands:
         """One period of the safe state: torque toward 0 at the rate limit, steering held."""

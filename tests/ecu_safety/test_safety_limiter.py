@@ -118,3 +118,44 @@ def test_accepts_commands_object_and_rejects_bad_shape() -> None:
     assert a.apply(c).torque_nm.tolist() == b.apply(c.torque_nm, c.steer_rad).torque_nm.tolist()
     with pytest.raises(ValueError):
         a.apply(np.zeros(3), np.zeros(4))
+
+
+def test_bus_values_equal_the_codec_conversion_for_every_raw_value() -> None:
+    """Oracle: dbc.limits' raw -> SI conversions, for every raw value within the limits
+    (exhaustive): the limiter's vectorised conversion is the same double."""
+    lim = Limiter()
+    for raws, field, conv in (
+        (range(-limits.TORQUE_MAX_RAW, limits.TORQUE_MAX_RAW + 1), "torque_nm",
+         limits.torque_raw_to_nm),
+        (range(-limits.STEER_MAX_RAW, limits.STEER_MAX_RAW + 1), "steer_rad",
+         limits.steer_raw_to_rad),
+    ):
+        raws = list(raws)
+        for k in range(0, len(raws) - 3, 4):
+            chunk = raws[k:k + 4]
+            if field == "torque_nm":
+                lim.torque_raw = list(chunk)
+            else:
+                lim.steer_raw = list(chunk)
+            got = getattr(lim.output, field).tolist()
+            assert got == [conv(r) for r in chunk]
+
+
+def test_apply_equals_the_rule_by_rule_reference() -> None:
+    """Oracle: ``apply_reference`` (one helper call per rule) on random demand sequences
+    with non-finite, far out-of-range, half-LSB and exact-limit values."""
+    rng = np.random.default_rng(12)
+    fast, ref = Limiter(), Limiter()
+    special = [np.nan, np.inf, -np.inf, 1e12, -1e12, 0.05, -0.25, 1250.0, -1250.04, 2e3]
+    for _ in range(3000):
+        tq = rng.uniform(-1600.0, 1600.0, 4)
+        st = rng.uniform(-0.8, 0.8, 4)
+        for a, scale in ((tq, 1.0), (st, 1e-3)):
+            for i in np.flatnonzero(rng.random(4) < 0.15):
+                a[i] = rng.choice(special) * scale
+        got, want = fast.apply(tq, st), ref.apply_reference(tq, st)
+        assert got.torque_nm.tolist() == want.torque_nm.tolist()
+        assert got.steer_rad.tolist() == want.steer_rad.tolist()
+        assert fast.torque_raw == ref.torque_raw and fast.steer_raw == ref.steer_raw
+        assert all(type(r) is int for r in fast.torque_raw + fast.steer_raw)
+    assert fast.non_finite_inputs == ref.non_finite_inputs > 0
