@@ -87,3 +87,12 @@ def wheel_inputs(
         else:
             steer_now[i] = steer[i]
         fx_now[i] = (torque[i] - spin) * inv_r
+
+
+@njit(cache=True)
+def lowpass_step(y: np.ndarray, x: np.ndarray, beta: float) -> np.ndarray:
+    """A new (4,) array y + beta (x - y): one step of the exact first-order low-pass."""
+    out = np.empty(4)
+    for i in range(4):
+        out[i] = y[i] + beta * (x[i] - y[i])
+    return out

@@ -29,7 +29,7 @@ from ecu.options import Options
 from ecu.reference import Reference
 from ecu.safety.limiter import Limiter
 
-from ._step_kernel import moving_mean, sanitise_arrays, wheel_inputs
+from ._step_kernel import lowpass_step, moving_mean, sanitise_arrays, wheel_inputs
 
 # Plausibility windows for the sanitiser: a value outside (or non-finite) is replaced by the
 # last good one and reported. Wide enough never to clip a real manoeuvre.
@@ -249,8 +249,11 @@ class _LowPass:
         self.y: np.ndarray | None = None
 
     def apply(self, x: np.ndarray) -> np.ndarray:
+        """The filtered signal, a new array (y + beta (x - y) by the compiled step)."""
         if self.y is None or self.beta >= 1.0:
             self.y = np.array(x, dtype=float)
+        elif _is_c4(x):
+            self.y = lowpass_step(self.y, x, self.beta)
         else:
             self.y = self.y + self.beta * (x - self.y)
         return self.y

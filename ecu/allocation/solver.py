@@ -31,7 +31,7 @@ class PiqpSolver:
         """Solve; returns (status, iterations). The iterate is in ``self.x`` (a copy)."""
         s = self._solver
         if self._ready:
-            s.update(P=P, c=c, G=G, h_u=h)
+            s.update(P, c, None, None, G, None, h)  # (P, c, A, b, G, h_l, h_u)
         else:
             s.setup(P, c, None, None, G, None, h)
             self._ready = True

@@ -92,3 +92,16 @@ def test_wheel_inputs_equal_their_numpy_form(feed_forward: bool) -> None:
         want = steer + bump * travel if feed_forward else steer
         assert np.array_equal(steer_now, want)
         assert np.array_equal(fx, (torque - k * ax) * inv_r)
+
+
+def test_load_lowpass_equals_its_numpy_form() -> None:
+    from ecu.controller import _LowPass
+
+    rng = np.random.default_rng(10)
+    lp = _LowPass(0.02, 0.01)
+    y = None
+    for _ in range(100):
+        x = rng.uniform(0.0, 8e3, 4)
+        got = lp.apply(x)
+        y = np.array(x) if y is None else y + lp.beta * (x - y)
+        assert np.array_equal(got, y) and got is not x
