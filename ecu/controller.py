@@ -337,7 +337,10 @@ class Controller:
                      self._fx_now)
         ci = self._ci
         ci.torque_nm = s.torque_nm
-        ci.steer_rad = steer_now
+        # the steering window's actuator angle (ecu.actuation.Actuation.window_steer_rad),
+        # in road-wheel terms like steer_now
+        ci.steer_rad = steer_now + (
+            self.actuation.window_steer_rad(s.steer_rad, self.limiter.output) - s.steer_rad)
         ci.wheel_speed_rad_s = s.wheel_speed_rad_s
         ci.vx_mps, ci.vy_mps, ci.yaw_rate_rad_s = s.vx_mps, s.vy_mps, s.yaw_rate_rad_s
         ci.fx_prev_n = self._fx_now
