@@ -34,6 +34,8 @@ from ecu.calibration import G_MPS2, Calibration
 from ecu.numeric import V_MIN_MPS
 from ecu.reference import PathReference, Reference, YawRateReference
 
+from ._motion_kernel import path_demand, project_path
+
 _COS_MIN = 0.5  # cos(e_phi) floor in eq. (15): |e_phi| beyond 60 deg is not tracked faster
 
 
@@ -148,6 +150,15 @@ class PathTracker:
         heading = np.unwrap(np.asarray(ref.heading_rad, dtype=float))
         kappa = smoothed_curvature(ref.s_m, ref.curvature_1pm, ref.speed_mps, smoothing_s)
         self.table = _Table(ref.s_m, [heading, kappa, ref.speed_mps])
+        # the same data as float64 arrays for the compiled projection (project_path)
+        self._x_all, self._y_all, self._s_all = (np.array(v, dtype=float)
+                                                 for v in (self.x, self.y, self.s))
+        self._seg_len = np.array([math.hypot(dx, dy) for dx, dy in
+                                  zip(self._dx, self._dy, strict=True)], dtype=float)
+        self._axis = np.array(self.table.axis, dtype=float)
+        self._cols = np.array(self.table.cols, dtype=float)
+        self._state = np.zeros(2, dtype=np.int64)
+        self._out = np.zeros(7)
         self.seg = 0
         self.first = True
 
@@ -180,18 +191,38 @@ class PathTracker:
         d2 = (px - x0 - w * dx) ** 2 + (py - y0 - w * dy) ** 2
         return int(np.argmin(d2))
 
-    def project(self, px: float, py: float) -> PathPoint:
-        """Reference at the car's projection on the path (global search on the first call)."""
+    def _window(self, px: float, py: float) -> tuple[int, int]:
+        """Segments to search: around the last one, or globally on the first call."""
         nseg = len(self.x) - 1
         if self.first:
             # Global search, vectorised (a Python loop over a long path costs milliseconds
             # in the first cycle after a restart); then the exact scalar projection around it.
             k = self._nearest_segment(px, py)
-            lo, hi = max(0, k - 1), min(nseg, k + 2)
             self.first = False
-        else:
-            lo = max(0, self.seg - self.WINDOW_BACK)
-            hi = min(nseg, self.seg + self.WINDOW_AHEAD)
+            return max(0, k - 1), min(nseg, k + 2)
+        return max(0, self.seg - self.WINDOW_BACK), min(nseg, self.seg + self.WINDOW_AHEAD)
+
+    def project(self, px: float, py: float) -> PathPoint:
+        """Reference at the car's projection on the path (global search on the first call);
+        compiled (``project_path``), the same result as ``project_reference``."""
+        return PathPoint(*self.project_fields(px, py).tolist())
+
+    def project_fields(self, px: float, py: float) -> np.ndarray:
+        """``project``'s PathPoint fields in order, as the tracker's (7,) work array."""
+        px, py = float(px), float(py)
+        lo, hi = self._window(px, py)
+        st = self._state
+        st[1] = self.table.i
+        project_path(self._x_all, self._y_all, self._s_all, self._dx_a, self._dy_a,
+                     self._ll_a, self._seg_len, self._axis, self._cols, st, px, py, lo, hi,
+                     self._out)
+        self.seg = int(st[0])
+        self.table.i = int(st[1])
+        return self._out
+
+    def project_reference(self, px: float, py: float) -> PathPoint:
+        """``project`` in plain Python (readable; the compiled kernel's oracle)."""
+        lo, hi = self._window(px, py)
         i, w, _ = self._project(px, py, lo, hi)
         self.seg = i
         x, y, s = self.x, self.y, self.s
@@ -241,6 +272,15 @@ class MotionController:
         self._tracker: PathTracker | None = None
         self._tracked: Reference | None = None
         self._yaw_table: _Table | None = None
+        self._params = np.array([
+            m, cal.period_s, V_MIN_MPS, _COS_MIN, cal.heading_kp, cal.smc_lambda, cal.smc_gain,
+            cal.smc_boundary, cal.mass_kg * G_MPS2 * cal.rolling_resistance,
+            0.5 * cal.air_density_kg_m3 * cal.drag_area_m2, cal.speed_kp, cal.speed_ki,
+            self.fx_max, cal.yaw_inertia_kgm2, cal.yaw_kp, cal.yaw_ki, self.mz_max, self.fy_max,
+        ], dtype=float)
+        self._integ = np.zeros(2)
+        self._prev = np.zeros(6)
+        self._demand = np.zeros(8)
         self.reset()
 
     def reset(self) -> None:
@@ -281,7 +321,44 @@ class MotionController:
         last_demand: tuple[float, float, float] | None = None,
     ) -> MotionOutput:
         """One control period. achieved/last_demand: M f of the previous allocation and the
-        demand it was asked for, used to freeze integrators the tires could not follow."""
+        demand it was asked for, used to freeze integrators the tires could not follow.
+
+        A path is followed by the compiled laws (``path_demand``, the same arithmetic as
+        ``step_reference``); a yaw-rate profile by ``step_reference`` itself."""
+        if not isinstance(reference, PathReference):
+            return self.step_reference(reference, t_s, x_m, y_m, heading_rad, vx, vy,
+                                       yaw_rate, mu, achieved, last_demand)
+        point = self._path(reference).project_fields(x_m, y_m)
+        integ = self._integ
+        integ[0] = self.int_speed
+        integ[1] = self.int_yaw
+        prev = self._prev
+        has_prev = achieved is not None and last_demand is not None
+        if has_prev:
+            prev[0], prev[1], prev[2] = achieved
+            prev[3], prev[4], prev[5] = last_demand
+        out = self._demand
+        path_demand(point, float(heading_rad), float(vx), float(vy), float(yaw_rate),
+                    float(mu), self._params, integ, prev, has_prev, out)
+        self.int_speed = float(integ[0])
+        self.int_yaw = float(integ[1])
+        return MotionOutput(*out.tolist())
+
+    def step_reference(
+        self,
+        reference: Reference,
+        t_s: float,
+        x_m: float,
+        y_m: float,
+        heading_rad: float,
+        vx: float,
+        vy: float,
+        yaw_rate: float,
+        mu: float,
+        achieved: tuple[float, float, float] | None = None,
+        last_demand: tuple[float, float, float] | None = None,
+    ) -> MotionOutput:
+        """``step`` in plain Python (readable; the compiled path laws' oracle)."""
         cal, m = self.cal, self.m
         dt = cal.period_s
         v = vx if vx > V_MIN_MPS else V_MIN_MPS

@@ -136,3 +136,49 @@ def test_heading_term() -> None:
     ref = straight_path(speed_mps=20.0)
     out = MotionController(cal).step(ref, 0.0, 10.0, 0.0, 0.1, 20.0, 0.0, 0.0, 1.0)
     assert out.yaw_rate_ref_rad_s == pytest.approx(-0.2)
+
+
+def test_compiled_projection_equals_the_python_reference() -> None:
+    """Oracle: ``PathTracker.project_reference`` (plain Python lists): the compiled
+    projection gives the same PathPoint, bit for bit, along a wandering drive of a DLC-like
+    path and a circle, from the first (global) search on, and after a reset."""
+    from sil.scenario.maneuvers import build_dlc
+
+    rng = np.random.default_rng(3)
+    for ref in (build_dlc(speed_mps=22.2).reference, circle_path(40.0, 16.7, lead_m=30.0)):
+        fast = PathTracker(ref, smoothing_s=0.3)
+        slow = PathTracker(ref, smoothing_s=0.3)
+        xs, ys = np.asarray(ref.x_m), np.asarray(ref.y_m)
+        for k in range(0, len(xs) - 1, max(1, len(xs) // 300)):
+            if k == len(xs) // 2:
+                fast.reset()
+                slow.reset()
+            px = float(xs[k] + rng.normal(0.0, 0.5))
+            py = float(ys[k] + rng.normal(0.0, 0.5))
+            assert fast.project(px, py) == slow.project_reference(px, py)
+            assert (fast.seg, fast.table.i) == (slow.seg, slow.table.i)
+
+
+@pytest.mark.parametrize("mu", [1.0, 0.3])
+def test_compiled_path_laws_equal_the_python_reference(mu: float) -> None:
+    """Oracle: ``MotionController.step_reference`` (plain Python): the compiled laws give
+    the same demand, errors and integrator states, bit for bit, on noisy states along a
+    path, with and without the previous allocation (saturating at the low mu), and after
+    a reset."""
+    ref = circle_path(60.0, 20.0, lead_m=30.0)
+    fast, slow = MotionController(CAL), MotionController(CAL)
+    rng = np.random.default_rng(int(10 * mu))
+    xs, ys = np.asarray(ref.x_m), np.asarray(ref.y_m)
+    heading = np.asarray(ref.heading_rad)
+    for k in range(0, len(xs) - 1, max(1, len(xs) // 300)):
+        if k == len(xs) // 2:
+            fast.reset()
+            slow.reset()
+        args = (ref, 0.01 * k, float(xs[k] + rng.normal(0, 0.3)),
+                float(ys[k] + rng.normal(0, 0.3)), float(heading[k] + rng.normal(0, 0.05)),
+                float(rng.uniform(-1.0, 25.0)), float(rng.normal(0, 0.5)),
+                float(rng.normal(0, 0.3)), mu)
+        prev = ((tuple(rng.normal(0, 8000, 3)), tuple(rng.normal(0, 8000, 3)))
+                if k % 3 else (None, None))
+        assert fast.step(*args, *prev) == slow.step_reference(*args, *prev)
+        assert (fast.int_speed, fast.int_yaw) == (slow.int_speed, slow.int_yaw)
