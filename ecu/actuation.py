@@ -41,6 +41,8 @@ from dbc.types import Commands
 from ecu.calibration import Calibration
 from ecu.numeric import V_MIN_MPS
 
+from ._actuation_kernel import actuator_commands, actuator_commit, capped_slip_angles
+
 SlipAngleFn = Callable[[np.ndarray, np.ndarray, float, np.ndarray], np.ndarray]
 
 
@@ -78,8 +80,11 @@ def _clip(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
 
 
-class Actuation:
-    """Turns the allocated tire forces f (8,) into torque and actuator-angle commands."""
+class ActuationReference:
+    """Turns the allocated tire forces f (8,) into torque and actuator-angle commands.
+
+    Readable, plain Python: the oracle of :class:`Actuation`, which compiles the per-period
+    work of ``commands`` and ``commit`` (the same arithmetic in the same order)."""
 
     def __init__(
         self,
@@ -345,3 +350,107 @@ class Actuation:
             ]
         if self._est_steer is not None:
             self._est_steer = [self.predict_steer(self._est_steer[i], st[i]) for i in range(4)]
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _as_c4(x: object) -> np.ndarray:
+    """x as a contiguous float64 (4,) array (x itself when it already is one)."""
+    if type(x) is np.ndarray and x.shape == (4,) and x.dtype == _F64 and x.flags.c_contiguous:
+        return x
+    return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(4))
+
+
+class Actuation(ActuationReference):
+    """The lower layer with eq. (24)'s observer, target averages, compensation and actuator
+    model step compiled (``ecu._actuation_kernel``); equal to :class:`ActuationReference`.
+
+    The actuator model's state lives in arrays: ``_est`` (2, 4) torque and steering
+    estimates, ``_regen_nm`` (4,), ``_flags`` (3,) [estimates set, steering targets held,
+    torque targets held] and the held targets ``_hist_s`` / ``_hist_t``."""
+
+    def __init__(
+        self,
+        cal: Calibration,
+        steering: str = "ff",
+        compensate_dynamics: bool = True,
+        slip_angle_fn: SlipAngleFn | None = None,
+    ) -> None:
+        from ecu.tire import BrushTire
+
+        # the default inverse table, held so the compiled slip_angles can use its arrays
+        self._tire = BrushTire.from_calibration(cal) if slip_angle_fn is None else None
+        super().__init__(cal, steering, compensate_dynamics,
+                         slip_angle_fn or (self._tire.slip_angle_for if self._tire else None))
+        self._params = np.array([
+            self.observer_gain, self.act_rate_torque, self.act_rate_steer,
+            self.lim_rate_torque, self.lim_rate_steer, self.gain_steer, self.gain_drive,
+            self.gain_brake, cal.wheel_radius_m, cal.regen_fade_mps, cal.regen_limit_nm,
+            self.lag_drive, self.lag_brake, self.lag_steer,
+        ], dtype=float)
+
+    def reset(self) -> None:
+        """Forget the actuator model's state (the next step starts from the measurement)."""
+        self._est = np.zeros((2, 4))
+        self._regen_nm = np.full(4, math.inf)
+        self._flags = np.zeros(3, dtype=np.int64)
+        self._hist_s = np.zeros((max(1, self.input_taps), 4))
+        self._hist_t = np.zeros((max(1, self.torque_taps), 4))
+        self._wheel_vx = None
+
+    def window_steer_rad(self, steer_meas_rad: np.ndarray, last_cmd: Commands | None
+                         ) -> np.ndarray:
+        """``ActuationReference.window_steer_rad`` on the array state."""
+        if self.compensate_dynamics and self._flags[0]:
+            return self._est[1].copy()
+        if not self.compensate_dynamics and last_cmd is not None and self.lag_steer > 0.0:
+            return np.array(last_cmd.steer_rad, dtype=float)
+        return np.asarray(steer_meas_rad, dtype=float)
+
+    def slip_angles(self, f: np.ndarray, fz_hat: np.ndarray, mu: float) -> np.ndarray:
+        """``ActuationReference.slip_angles``, compiled for the default inverse table."""
+        tire = self._tire
+        if (tire is None or type(f) is not np.ndarray or f.shape != (8,) or f.dtype != _F64
+                or type(mu) is not float):
+            return super().slip_angles(f, fz_hat, mu)
+        inv = tire.inverse
+        return capped_slip_angles(np.ascontiguousarray(f), _as_c4(fz_hat), mu,
+                                  self.inverse_util_max, inv._util, inv._g, inv.cs_per_fz,
+                                  inv.ca_per_fz)
+
+    def commands(
+        self,
+        torque_nm: list[float],
+        steer_act_rad: list[float],
+        torque_meas_nm: np.ndarray,
+        steer_meas_rad: np.ndarray,
+        wheel_speed_rad_s: np.ndarray | None = None,
+        last_cmd: Commands | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``ActuationReference.commands``, its compensating branch compiled."""
+        if wheel_speed_rad_s is not None:
+            torque_nm = self.limit_slip(list(torque_nm), wheel_speed_rad_s)
+        if not self.compensate_dynamics:
+            return np.array(torque_nm), np.array(steer_act_rad)
+        ws = _as_c4(wheel_speed_rad_s) if wheel_speed_rad_s is not None else np.full(4, 1e6)
+        if last_cmd is not None:
+            last_t, last_s = _as_c4(last_cmd.torque_nm), _as_c4(last_cmd.steer_rad)
+        else:
+            last_t = last_s = ws
+        tq = np.empty(4)
+        st = np.empty(4)
+        actuator_commands(
+            _as_c4(torque_nm), _as_c4(steer_act_rad), _as_c4(torque_meas_nm),
+            _as_c4(steer_meas_rad), ws, last_t, last_s, last_cmd is not None,
+            self.gain_steer > 1.0 and self.input_taps > 1,
+            (self.gain_drive > 1.0 or self.gain_brake > 1.0) and self.torque_taps > 1,
+            self._params, self._est, self._regen_nm, self._flags, self._hist_s, self._hist_t,
+            tq, st,
+        )
+        return tq, st
+
+    def commit(self, torque_nm: np.ndarray, steer_rad: np.ndarray) -> None:
+        """The commands that left the limiter: advance the actuator model by one period."""
+        actuator_commit(_as_c4(torque_nm), _as_c4(steer_rad), self._params, self._est,
+                        self._regen_nm, self._flags)

@@ -331,6 +331,7 @@ class Controller:
         # allocation, which a lagging or rate-limited actuator has not delivered (with it
         # the window jumped by the undelivered part and the allocation with it, every other
         # period). The sanitised arrays are contiguous float64 (4,), as the kernel takes them.
+        last_out = self.limiter.output  # the limiter's current references (one read a step)
         steer_now = self._steer_now
         wheel_inputs(s.steer_rad, self._bump, s.susp_travel_m, s.torque_nm, s.ax_mps2,
                      self._iw_over_r, self._inv_r, opts.steering == "ff", steer_now,
@@ -340,7 +341,7 @@ class Controller:
         # the steering window's actuator angle (ecu.actuation.Actuation.window_steer_rad),
         # in road-wheel terms like steer_now
         ci.steer_rad = steer_now + (
-            self.actuation.window_steer_rad(s.steer_rad, self.limiter.output) - s.steer_rad)
+            self.actuation.window_steer_rad(s.steer_rad, last_out) - s.steer_rad)
         ci.wheel_speed_rad_s = s.wheel_speed_rad_s
         ci.vx_mps, ci.vy_mps, ci.yaw_rate_rad_s = s.vx_mps, s.vy_mps, s.yaw_rate_rad_s
         ci.fx_prev_n = self._fx_now
@@ -370,8 +371,7 @@ class Controller:
             alpha, s.vx_mps, s.vy_mps, s.yaw_rate_rad_s, s.susp_travel_m
         )
         tq_cmd, st_cmd = act.commands(
-            torque, steer_act, s.torque_nm, s.steer_rad, s.wheel_speed_rad_s,
-            self.limiter.output,
+            torque, steer_act, s.torque_nm, s.steer_rad, s.wheel_speed_rad_s, last_out,
         )
         if not (all_finite(tq_cmd.tolist()) and all_finite(st_cmd.tolist())):
             errors.append("non-finite actuator demand; previous command held")
