@@ -159,8 +159,18 @@ class SignalConditioner:
         c, sn = math.cos(psi), math.sin(psi)
         x = self.px(s.x_m, vx * c - vy * sn)
         y = self.py(s.y_m, vx * sn + vy * c)
-        return replace(
-            s, heading_rad=psi, vx_mps=vx, vy_mps=vy, x_m=x, y_m=y,
+        changes = dict(
+            heading_rad=psi, vx_mps=vx, vy_mps=vy, x_m=x, y_m=y,
             yaw_rate_rad_s=self.yaw_rate(r_raw), ax_mps2=self.ax(s.ax_mps2),
             ay_mps2=self.ay(s.ay_mps2), az_mps2=self.az(self.az_dc(s.az_mps2)),
         )
+        if type(s) is not Sensors:
+            return replace(s, **changes)
+        # dataclasses.replace for the plain Sensors dataclass (no __post_init__, every
+        # field an init field): a shallow copy with the conditioned fields set, without
+        # replace's per-field introspection
+        out = object.__new__(Sensors)
+        d = out.__dict__
+        d.update(s.__dict__)
+        d.update(changes)
+        return out

@@ -105,3 +105,28 @@ def test_load_lowpass_equals_its_numpy_form() -> None:
         got = lp.apply(x)
         y = np.array(x) if y is None else y + lp.beta * (x - y)
         assert np.array_equal(got, y) and got is not x
+
+
+def test_conditioned_frame_equals_dataclasses_replace() -> None:
+    """Oracle: ``dataclasses.replace`` (the conditioner's path for any other dataclass, here
+    a Sensors subclass): the plain Sensors copy gives the same fields, in a new object."""
+    from dataclasses import dataclass, fields
+
+    from ecu.estimation import SignalConditioner
+
+    @dataclass
+    class TaggedSensors(Sensors):
+        pass
+
+    rng = np.random.default_rng(2)
+    fast, ref = SignalConditioner(CAL), SignalConditioner(CAL)
+    for _ in range(50):
+        s = _random_sensors(rng)
+        for name, lim in _SCALAR_RANGES:
+            setattr(s, name, float(rng.uniform(-0.5, 0.5) * min(lim, 30.0)))
+        t = TaggedSensors(**{f.name: getattr(s, f.name) for f in fields(Sensors)})
+        a, b = fast.apply(s), ref.apply(t)
+        assert type(a) is Sensors and a is not s and type(b) is TaggedSensors
+        for f in fields(Sensors):
+            assert getattr(a, f.name) is getattr(b, f.name) or \
+                getattr(a, f.name) == getattr(b, f.name), f.name
