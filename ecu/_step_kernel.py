@@ -75,17 +75,20 @@ def moving_mean(hist: np.ndarray, count: int, x: np.ndarray, out: np.ndarray) ->
 @njit(cache=True)
 def wheel_inputs(
     steer: np.ndarray, bump: np.ndarray, travel: np.ndarray, torque: np.ndarray, ax: float,
-    iw_over_r: float, inv_r: float, feed_forward: bool, steer_now: np.ndarray,
-    fx_now: np.ndarray,
+    iw_over_r: float, inv_r: float, feed_forward: bool, window: np.ndarray,
+    steer_now: np.ndarray, steer_window: np.ndarray, fx_now: np.ndarray,
 ) -> None:
     """The allocation's wheel inputs: steer_now = steer (+ bump * travel with the bump-steer
-    feed-forward) and the quasi-static tire force fx_now = (torque - I_w/r a_x) / r."""
+    feed-forward), the steering window's angle in the same road-wheel terms,
+    steer_window = steer_now + (window - steer), and the quasi-static tire force
+    fx_now = (torque - I_w/r a_x) / r."""
     spin = iw_over_r * ax
     for i in range(4):
         if feed_forward:
             steer_now[i] = steer[i] + bump[i] * travel[i]
         else:
             steer_now[i] = steer[i]
+        steer_window[i] = steer_now[i] + (window[i] - steer[i])
         fx_now[i] = (torque[i] - spin) * inv_r
 
 

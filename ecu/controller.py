@@ -283,6 +283,7 @@ class Controller:
         self._inv_r = 1.0 / cal.wheel_radius_m
         self._M = np.zeros((3, 8))
         self._steer_now = np.zeros(4)
+        self._steer_window = np.zeros(4)
         self._fx_now = np.zeros(4)
         self.reset()
 
@@ -331,17 +332,19 @@ class Controller:
         # allocation, which a lagging or rate-limited actuator has not delivered (with it
         # the window jumped by the undelivered part and the allocation with it, every other
         # period). The sanitised arrays are contiguous float64 (4,), as the kernel takes them.
+        # The steering window's actuator angle (ecu.actuation.Actuation.window_steer_rad)
+        # goes to the AFV in road-wheel terms like steer_now: steer_now + (window - steer).
         last_out = self.limiter.output  # the limiter's current references (one read a step)
+        window = self.actuation.window_steer_rad(s.steer_rad, last_out)
+        if not _is_c4(window):
+            window = np.ascontiguousarray(np.asarray(window, dtype=float).reshape(4))
         steer_now = self._steer_now
         wheel_inputs(s.steer_rad, self._bump, s.susp_travel_m, s.torque_nm, s.ax_mps2,
-                     self._iw_over_r, self._inv_r, opts.steering == "ff", steer_now,
-                     self._fx_now)
+                     self._iw_over_r, self._inv_r, opts.steering == "ff", window, steer_now,
+                     self._steer_window, self._fx_now)
         ci = self._ci
         ci.torque_nm = s.torque_nm
-        # the steering window's actuator angle (ecu.actuation.Actuation.window_steer_rad),
-        # in road-wheel terms like steer_now
-        ci.steer_rad = steer_now + (
-            self.actuation.window_steer_rad(s.steer_rad, last_out) - s.steer_rad)
+        ci.steer_rad = self._steer_window
         ci.wheel_speed_rad_s = s.wheel_speed_rad_s
         ci.vx_mps, ci.vy_mps, ci.yaw_rate_rad_s = s.vx_mps, s.vy_mps, s.yaw_rate_rad_s
         ci.fx_prev_n = self._fx_now

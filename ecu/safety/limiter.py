@@ -83,9 +83,10 @@ class Limiter:
     def _commands(self) -> Commands:
         # limits.torque_raw_to_nm / steer_raw_to_rad, element by element: raw * LSB and
         # radians(raw * LSB) (the test suite checks every raw value in range against them)
+        t_lsb, s_lsb = limits.TORQUE_LSB_NM, limits.STEER_LSB_DEG
         return Commands(
-            torque_nm=np.array(self.torque_raw, dtype=float) * limits.TORQUE_LSB_NM,
-            steer_rad=np.array(self.steer_raw, dtype=float) * limits.STEER_LSB_DEG * _DEG2RAD,
+            torque_nm=np.array([r * t_lsb for r in self.torque_raw]),
+            steer_rad=np.array([r * s_lsb * _DEG2RAD for r in self.steer_raw]),
         )
 
     def apply(

@@ -84,13 +84,18 @@ def test_wheel_inputs_equal_their_numpy_form(feed_forward: bool) -> None:
     bump = np.asarray(CAL.bump_steer_rad_per_m, dtype=float)
     k = CAL.wheel_inertia_kgm2 / CAL.wheel_radius_m
     inv_r = 1.0 / CAL.wheel_radius_m
-    steer_now, fx = np.zeros(4), np.zeros(4)
-    for _ in range(200):
+    steer_now, steer_window, fx = np.zeros(4), np.zeros(4), np.zeros(4)
+    for j in range(200):
         steer, travel = rng.uniform(-0.5, 0.5, 4), rng.uniform(-0.1, 0.1, 4)
         torque, ax = rng.uniform(-1250, 1250, 4), float(rng.uniform(-10, 10))
-        wheel_inputs(steer, bump, travel, torque, ax, k, inv_r, feed_forward, steer_now, fx)
-        want = steer + bump * travel if feed_forward else steer
+        window = steer if j % 3 == 0 else steer + rng.normal(0.0, 0.01, 4)
+        wheel_inputs(steer, bump, travel, torque, ax, k, inv_r, feed_forward, window,
+                     steer_now, steer_window, fx)
+        want = steer + bump * travel if feed_forward else steer.copy()
         assert np.array_equal(steer_now, want)
+        # the sign of a zero included (np.array_equal would not see it)
+        assert (steer_window.tolist() == (want + (window - steer)).tolist()
+                and np.array_equal(np.signbit(steer_window), np.signbit(want + (window - steer))))
         assert np.array_equal(fx, (torque - k * ax) * inv_r)
 
 
