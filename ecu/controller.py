@@ -132,9 +132,9 @@ class _Sanitiser:
                 gd[name] = v
             else:
                 faults.append(name)
-        arrays = [sd.get(name) for name in _ARRAY_NAMES]
-        if all(_is_c4(a) for a in arrays):
-            mask = sanitise_arrays(*arrays, *[gd[name] for name in _ARRAY_NAMES],
+        a0, a1, a2, a3, a4 = [sd.get(name) for name in _ARRAY_NAMES]
+        if _is_c4(a0) and _is_c4(a1) and _is_c4(a2) and _is_c4(a3) and _is_c4(a4):
+            mask = sanitise_arrays(a0, a1, a2, a3, a4, *[gd[name] for name in _ARRAY_NAMES],
                                    self._bounds)
             if mask:
                 faults.extend(n for k, n in enumerate(_ARRAY_NAMES) if mask >> k & 1)
