@@ -12,7 +12,7 @@ import json
 import math
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,9 +20,44 @@ import can
 import numpy as np
 
 import dbc
+from dbc.codec import sensor_specs
 from ecu.node import EcuCore, cycle_row
 from ecu.rt import collect_if_idle
 from ecu.schedule import PeriodicSchedule
+
+
+class SensorBurst:
+    """Says when this period's sensor burst is complete, so a cycle need not wait for the
+    bus to fall idle after the burst's last frame.
+
+    A message with cycle time T is expected in a burst when it was last received at least
+    T - period/2 before the burst began (a 20 ms message in every other burst); one never
+    received is not expected. The burst is complete once every expected message has been
+    received since it began. A frame that is missing (dropped, delayed) leaves the burst
+    incomplete, and the drain ends on the idle rule instead; with nothing expected (no
+    history yet) completeness is unknown, likewise.
+    """
+
+    def __init__(self, cycle_times_s: Mapping[int, float], period_s: float) -> None:
+        self._cycle_s = dict(cycle_times_s)
+        self._margin_s = 0.5 * period_s
+        self._last_rx: dict[int, float] = {}
+        self._waiting: set[int] = set()
+        self._known = False
+
+    def begin(self, now: float) -> None:
+        """A new burst starts at ``now``: note which messages it should bring."""
+        self._waiting = {fid for fid, t in self._last_rx.items()
+                         if now - t >= self._cycle_s[fid] - self._margin_s}
+        self._known = bool(self._waiting)
+
+    def received(self, frame_id: int, now: float) -> bool:
+        """Note a frame received at ``now``; True when the burst is complete."""
+        if frame_id in self._cycle_s:
+            self._last_rx[frame_id] = now
+            self._waiting.discard(frame_id)
+        return self._known and not self._waiting
+
 
 DelayHook = Callable[[int, float], float]
 """Test-only fault hook: (cycle index, seconds since start) -> extra compute delay [s]."""
@@ -48,9 +83,15 @@ class RunnerStats:
     missed_command_periods: int = 0
     late_wakeups: int = 0
     paced_cycles: int = 0
+    complete_bursts: int = 0  # cycles whose drain ended on a complete sensor burst
     step_ms: list[float] = field(default_factory=list)
     sensor_to_command_ms: list[float] = field(default_factory=list)
     wake_lateness_ms: list[float] = field(default_factory=list)
+    # the sensor-to-command path in parts: the newest sensor frame's kernel receive stamp
+    # to the start of the cycle's computation (delivery, waiting for the burst, intake),
+    # and the end of the computation to the last frame sent (encode, monitor, send)
+    rx_to_compute_ms: list[float] = field(default_factory=list)
+    compute_to_sent_ms: list[float] = field(default_factory=list)
 
 
 class EcuRunner:
@@ -62,12 +103,13 @@ class EcuRunner:
         bus: can.BusABC,
         period_s: float = 0.010,
         budget_s: float | None = None,
-        align_offset_s: float = 0.00015,
+        align_offset_s: float = 0.0,
         burst_wait_s: float = 0.0015,
         burst_idle_s: float = 0.0001,
         delay_hook: DelayHook | None = None,
         rows_path: Path | None = None,
         clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         self.core = core
         self.bus = bus
@@ -80,11 +122,17 @@ class EcuRunner:
         # Rows are streamed (flushed each 50 cycles) so a killed process still leaves its record.
         self._rows_file = open(rows_path, "w") if rows_path is not None else None  # noqa: SIM115
         self.clock = clock
+        self.sleep = sleep
         self.stats = RunnerStats()
         self._stop = False
         self._last_sensor_rx = float("nan")
         self._last_command_sent = -math.inf
         self._sensor_ids = dbc.SENSOR_FRAME_IDS
+        self._burst = SensorBurst({spec.frame_id: spec.cycle_time_s for spec in sensor_specs()},
+                                  period_s)
+        self._burst_complete = False
+        # kernel receive time (bus clock) of the newest sensor frame, when the bus gives one
+        self._last_sensor_stamp = math.nan
 
     def stop(self, *_args: object) -> None:
         self._stop = True
@@ -102,47 +150,66 @@ class EcuRunner:
             earliest = self._last_command_sent + self.core.monitor.min_interval_s
             if now < earliest <= deadline_s:
                 self.stats.paced_cycles += 1
-                time.sleep(earliest - now)
+                self.sleep(earliest - now)
                 now = self.clock()
             elif earliest > deadline_s:
                 return max(now, earliest)
         return now
 
     def _feed(self, msg: can.Message) -> bool:
+        """Hand a frame to the core; True for a sensor frame."""
         self.core.feed(msg)
         if msg.arbitration_id in self._sensor_ids:
-            self._last_sensor_rx = self.clock()
+            self._last_sensor_rx = now = self.clock()
+            self._last_sensor_stamp = msg.timestamp
+            self._burst_complete = self._burst.received(msg.arbitration_id, now)
             return True
         return False
 
-    def _drain(self, t_release: float) -> None:
+    def _take_queued(self) -> None:
+        """Feed every frame already queued, in the slack after a cycle's send: on a bus
+        that hands a sender its own frames back (udp_multicast does), the echoes of the
+        frames just sent, which the next release would otherwise take in front of its
+        sensor burst (five frames, about 0.1 ms)."""
+        while (msg := self.bus.recv(timeout=0.0)) is not None:
+            self._feed(msg)
+
+    def _drain(self, t_release: float) -> bool:
         """Take every queued frame, then the rest of this period's sensor burst.
 
-        The release is phased just after the burst starts; frames of the burst come some
-        microseconds apart, so the burst is complete when the bus has been idle for
+        The release is phased at the burst's start; frames of the burst come some
+        microseconds apart: the burst is complete when every message it should bring has
+        come (:class:`SensorBurst`), or else when the bus has been idle for
         ``burst_idle_s`` after a sensor frame. The wait is bounded by ``burst_wait_s``
         after the release: with the plant silent the cycle runs on what it has.
+        Returns whether a sensor frame came.
         """
+        self._burst.begin(self.clock())
+        self._burst_complete = False
         got = False
         while (msg := self.bus.recv(timeout=0.0)) is not None:
             got |= self._feed(msg)
         t_limit = t_release + self.burst_wait_s
-        while True:
+        while not self._burst_complete:
             left = t_limit - self.clock()
             timeout = min(self.burst_idle_s, left) if got else left
             if timeout <= 0.0:
-                return
+                return got
             msg = self.bus.recv(timeout=timeout)
             if msg is None:
-                return
+                return got
             got |= self._feed(msg)
+        return got
 
-    def _align(self, timeout_s: float, bursts: int = 1) -> float:
-        """Phase the schedule just after the plant's sensor bursts.
+    def _align(self, timeout_s: float, bursts: int = 5) -> float:
+        """Phase the schedule on the plant's sensor bursts.
 
         Watches ``bursts`` sensor bursts and takes the earliest phase seen (the burst
         least delayed by scheduling noise), so one late first burst does not shift the
-        schedule for the whole run. Returns the first release time.
+        schedule for the whole run; the release is ``align_offset_s`` after it. With the
+        default 0 the ECU is awake when a burst arrives and takes its frames as they
+        come (a later release only lets them queue: 0.15 ms later cost as much in
+        sensor-to-command latency). Returns the first release time.
         """
         deadline = self.clock() + timeout_s
         phases: list[float] = []
@@ -152,9 +219,7 @@ class EcuRunner:
             if msg is None:
                 continue
             now = self.clock()
-            self.core.feed(msg)
-            if msg.arbitration_id in self._sensor_ids:
-                self._last_sensor_rx = now
+            if self._feed(msg):  # (the burst tracker learns the messages' rates here)
                 if now - last_rx > 0.5 * self.period_s:  # first frame of a new burst
                     phases.append(now)
                 last_rx = now
@@ -170,7 +235,8 @@ class EcuRunner:
     def run(self, duration_s: float | None = None, align_timeout_s: float = 10.0) -> RunnerStats:
         """Run until ``duration_s`` has passed since the first release, or stop()."""
         t0 = self._align(align_timeout_s)
-        sched = PeriodicSchedule(self.period_s, self.budget_s, t0_s=t0, clock=self.clock)
+        sched = PeriodicSchedule(self.period_s, self.budget_s, t0_s=t0, clock=self.clock,
+                                 sleep=self.sleep)
         overran = False
         stats = self.stats
         while not self._stop:
@@ -180,14 +246,18 @@ class EcuRunner:
             stats.wake_lateness_ms.append(release.lateness_s * 1e3)
             if release.lateness_s > self.budget_s:
                 stats.late_wakeups += 1
-            self._drain(release.t_release_s)
+            fresh = self._drain(release.t_release_s)
             t_compute = self.clock()
+            burst_complete = self._burst_complete
+            stats.complete_bursts += burst_complete
+            rx_to_compute_s = time.time() - self._last_sensor_stamp
             injected_s = 0.0
             if self.delay_hook is not None:
                 injected_s = self.delay_hook(release.index, release.t_release_s - t0)
                 if injected_s > 0.0:
-                    time.sleep(injected_s)
+                    self.sleep(injected_s)
             result = self.core.cycle(now=t_compute, overrun_last_cycle=overran)
+            t_computed = self.clock()
             stats.cycles += 1
             stats.step_ms.append(result.step_us * 1e-3)
             now = self._pace(result, release.deadline_s)
@@ -204,14 +274,23 @@ class EcuRunner:
             if not overran and result.command_frames:
                 self._last_command_sent = t_sent
                 stats.sensor_to_command_ms.append((t_sent - self._last_sensor_rx) * 1e3)
+                stats.compute_to_sent_ms.append((t_sent - t_computed) * 1e3)
+                # only cycles that got sensor frames (else it is their age, no latency);
+                # bus stamps in Unix time (SocketCAN, udp_multicast, virtual): a bus
+                # with another clock gives no plausible figure and is left out
+                if fresh and 0.0 <= rx_to_compute_s < 1.0:
+                    stats.rx_to_compute_ms.append(rx_to_compute_s * 1e3)
             if self._rows_file is not None:
                 row = cycle_row(result, release.t_release_s, t_sent, overran)
+                row["rx_to_compute_ms"] = rx_to_compute_s * 1e3
+                row["complete_burst"] = burst_complete
                 if injected_s > 0.0:  # a test's fault: its cycle is found by this mark
                     row["injected_delay_ms"] = injected_s * 1e3
                     row["injected_at_s"] = release.t_release_s - t0  # the hook's own time
                 self._rows_file.write(json.dumps(row) + "\n")
                 if stats.cycles % 50 == 0:
                     self._rows_file.flush()
+            self._take_queued()
             collect_if_idle(release.deadline_s - self.clock())
         stats.missed_command_periods += sched.missed_slots
         return stats
@@ -225,9 +304,15 @@ class EcuRunner:
             "missed_command_periods": s.missed_command_periods,
             "late_wakeups": s.late_wakeups,
             "paced_cycles": s.paced_cycles,
+            "complete_bursts": s.complete_bursts,
             "ecu_step_ms": _percentiles(s.step_ms),
             "sensor_to_command_ms": _percentiles(s.sensor_to_command_ms),
             "wake_lateness_ms": _percentiles(s.wake_lateness_ms),
+            "latency_breakdown_ms": {
+                "sensor_rx_to_compute": _percentiles(s.rx_to_compute_ms),
+                "compute": _percentiles(s.step_ms),
+                "compute_to_sent": _percentiles(s.compute_to_sent_ms),
+            },
             "deadline_budget_ms": self.budget_s * 1e3,
         }
 

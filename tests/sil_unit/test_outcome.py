@@ -9,13 +9,17 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import can
 import pytest
 
 import dbc
-from dbc.types import Commands, EcuStatus
+from dbc.types import Commands, EcuStatus, Sensors
+from sil import cli
 from sil.rig import buscheck, outcome, validate
 from sil.rig.config import RunConfig
 from sil.rig.records import read_jsonl
@@ -98,6 +102,51 @@ def test_a_run_where_nothing_happened_is_invalid() -> None:
     assert outcome.invalid_reasons(lossy, [{"mode": "normal"}]) == ["frames_lost_in_log: 3"]
 
 
+def test_a_refused_rerun_keeps_the_earlier_summary_and_its_stamps_say_so(tmp_path) -> None:
+    """Re-running into the same --out without --force is refused (exit 2) and leaves the
+    earlier summary as it was: its ``started_unix_s`` names the invocation that wrote it
+    (before the refused one began), so a timing read from it is recognisably stale."""
+    argv = ["run", "step-yaw", "--mode", "lockstep", "--duration", "1.5", "--no-plots",
+            "--quiet", "--out", str(tmp_path)]
+    before = time.time()
+    assert cli.main(argv) == 0
+    first = json.loads((tmp_path / "summary.json").read_text())
+    after = time.time()
+    assert before <= first["started_unix_s"] <= first["first_cycle_unix_s"] <= after
+    assert first["process_started_unix_s"] <= first["started_unix_s"]
+    refused_at = time.time()
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2
+    again = json.loads((tmp_path / "summary.json").read_text())
+    assert again == first and again["started_unix_s"] < refused_at
+    assert cli.main([*argv, "--force"]) == 0
+    forced = json.loads((tmp_path / "summary.json").read_text())
+    assert forced["started_unix_s"] >= refused_at
+
+
+@pytest.mark.slow
+def test_the_command_exits_with_everything_written(tmp_path: Path) -> None:
+    """``python -m sil run`` (the console script's entry) skips the interpreter teardown:
+    its exit code, printed summary, records and plots are all there, and bad input is
+    still one line and exit 2."""
+    out = tmp_path / "run"
+    res = subprocess.run([sys.executable, "-m", "sil", "run", "step-yaw", "--mode", "lockstep",
+                          "--duration", "1.5", "--out", str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert f"written to {out}" in res.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["exit_code"] == 0
+    assert len((out / "trace.csv").read_text().splitlines()) == summary["cycles"] + 2
+    for name in ("path.png", "yaw_rate.png", "friction_plane.png", "commands.png"):
+        assert (out / name).stat().st_size > 0, name
+    bad = subprocess.run([sys.executable, "-m", "sil", "run", "dlc", "--speed", "500"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.startswith("sil: error: ")
+    assert bad.stderr.strip().count("\n") == 0
+
+
 def test_truncated_last_jsonl_line_is_left_out(tmp_path: Path) -> None:
     path = tmp_path / "rows.jsonl"
     path.write_text('{"a": 1}\n{"a": 2}\n{"a": ')
@@ -134,6 +183,30 @@ def test_lost_status_frames_never_show_as_double_frames() -> None:
     assert check.status == "ok"
     # the same log with a real double frame is still caught
     assert buscheck.check_frames(_cycles(20, double_at=3)).double_frames_in_cycle == 4
+
+
+def test_sensor_to_command_counts_only_responses_to_new_sensor_frames() -> None:
+    """Latency is measured from the newest sensor frame to a cycle's first command frame,
+    for cycles with a sensor frame since the previous commands; the cycles after the
+    plant fell silent (it stops first at the end of a run) are counted apart."""
+    enc = dbc.SensorEncoder()
+    frames: list[can.Message] = []
+    for k, cycle in enumerate(_chunks(_cycles(10), 5)):
+        t = k * 0.01
+        if k < 7:  # the plant publishes 0.8 ms before the commands; silent from cycle 7
+            for m in enc.encode(Sensors()):
+                m.timestamp = t - 0.0008
+                frames.append(m)
+        frames.extend(cycle)
+    check = buscheck.check_frames(frames)
+    assert check.sensor_to_command_ms["max"] == pytest.approx(0.8)
+    assert check.sensor_to_command_ms["p50"] == pytest.approx(0.8)
+    assert check.command_cycles_without_new_sensors == 3
+    assert check.as_dict()["command_cycles_without_new_sensors"] == 3
+
+
+def _chunks(frames: list[can.Message], n: int) -> list[list[can.Message]]:
+    return [frames[i:i + n] for i in range(0, len(frames), n)]
 
 
 def test_frames_lost_in_log_make_the_check_incomplete(tmp_path: Path) -> None:
