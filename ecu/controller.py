@@ -243,6 +243,10 @@ class _LowPass:
 
     def __init__(self, tau_s: float, period_s: float) -> None:
         self.beta = 1.0 - math.exp(-period_s / tau_s) if tau_s > 0.0 else 1.0
+        if self.beta < 1.0:
+            # load the compiled step now: its first use is the second period, where loading
+            # it from the cache cost a 5-7 ms step
+            lowpass_step(np.zeros(4), np.zeros(4), self.beta)
         self.reset()
 
     def reset(self) -> None:
