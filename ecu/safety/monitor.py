@@ -1,7 +1,7 @@
 """Safety monitor on the encoded command frames (opendbc style), written apart from the limiter.
 
 Whoever sends the command frames passes them through ``check(msgs, now)`` and sends only
-what it returns. Per command frame, on its raw CAN integers (``dbc.command_raw``):
+what it returns. Per command frame, on its raw CAN integers (``dbc.command_values``):
 
 1. well formed: a standard data frame with a command ID and the DBC length, else blocked
    ("unknown_id" / "length"); frames of the ECU status ID pass untouched, any other ID is
@@ -11,8 +11,8 @@ what it returns. Per command frame, on its raw CAN integers (``dbc.command_raw``
    default) after the last allowed frame of that ID is blocked ("too_often");
 3. a reference exists for each of its actuators, else blocked ("unanchored");
 4. magnitude and rate of every actuator signal against the last frame this monitor allowed
-   for that actuator (``dbc.limits.check_command_raw``): the limit passes, one LSB more is
-   blocked ("magnitude" / "rate").
+   for that actuator (``dbc.limits.check_command_values``, the per-frame form of
+   ``check_command_raw``): the limit passes, one LSB more is blocked ("magnitude" / "rate").
 
 Reference reset: a magnitude or rate violation drops the references of the actuators of
 that frame; their frames are then blocked ("unanchored") until ``reset(torque_nm,
@@ -52,6 +52,11 @@ class SafetyMonitor:
             spec_by_name(n).frame_id: spec_by_name(n).length
             for n in ("TorqueCmd_F", "TorqueCmd_R", "SteerCmd_F", "SteerCmd_R")
         }
+        # per command ID: its signals (in dbc.command_values order) and their raw limits
+        self._signals = {
+            fid: (names := dbc.command_signal_names(fid), limits.command_signal_limits(names))
+            for fid in self._lengths
+        }
         self._ref: dict[str, int | None] = {}
         self._last_t: dict[int, float] = {}
         self.blocked: dict[str, int] = {}
@@ -84,8 +89,8 @@ class SafetyMonitor:
             return "unknown_id"
         if len(msg.data) != self._lengths[fid]:
             return "length"
-        raw = dbc.command_raw(msg)
-        if raw is None:
+        values = dbc.command_values(msg)
+        if values is None:
             return "length"
         if fid in seen:
             return "duplicate"
@@ -93,19 +98,20 @@ class SafetyMonitor:
             last = self._last_t.get(fid)
             if last is not None and now - last < self.min_interval_s:
                 return "too_often"
-        signals = [(n, v) for n, v in raw.items() if n in limits.COMMAND_SIGNAL_LIMITS]
-        for name, _ in signals:
-            if self._ref[name] is None:
-                return "unanchored"
-        for name, value in signals:
-            max_raw, rate_raw = limits.COMMAND_SIGNAL_LIMITS[name]
-            reason = limits.check_command_raw(value, self._ref[name], max_raw, rate_raw)
-            if reason is not None:
-                for n, _ in signals:
-                    self._ref[n] = None  # drop the references: blocked until reset()
-                return reason
-        for name, value in signals:
-            self._ref[name] = value
+        names, signal_limits = self._signals[fid]
+        ref = self._ref
+        prev = [ref[n] for n in names]
+        if None in prev:
+            return "unanchored"
+        # magnitude, then rate against the references, signal by signal (the rule of
+        # limits.check_command_raw, in the frame's signal order)
+        reason = limits.check_command_values(values, prev, signal_limits)
+        if reason is not None:
+            for n in names:
+                ref[n] = None  # drop the references: blocked until reset()
+            return reason
+        for name, value in zip(names, values, strict=True):
+            ref[name] = value
         seen.add(fid)
         if now is not None:
             self._last_t[fid] = now
