@@ -1,0 +1,174 @@
+"""Where command chatter first appears: one instrumented lockstep run, stage by stage.
+
+    .venv/bin/python scripts/chatter_stages.py step-yaw --load st [--wheel FR]
+        [--set inverse_util_max=0.97] [--window-s 0.5]
+
+Runs the maneuver in lockstep (shipped calibration unless ``--set`` overrides a field) and
+logs per period: the motion demand, the load estimate, the allocation f, the inverse tire's
+slip angle, the eq. (35) target, the steering target handed to eq. (24), the actuator
+model's state, the eq. (24) output and the limiter's output; the eq. (4) torque before and
+after the slip limiter and eq. (24). It prints, per stage, the share of periods whose first
+difference reverses with both steps above the chatter thresholds (steer 0.05 deg, torque
+5 N m, forces 5 N m / r, demand 50 N / 50 N m), and per window the period-2 amplitude
+``rms(x_k - (x_(k-1) + x_(k+1)) / 2)`` and the reversals of the commands. The logging wraps
+``Controller.step`` and ``Actuation.commands`` of this process only (diagnostic tool).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import ecu.actuation as actuation
+import ecu.calibration as calibration
+import ecu.controller as controller
+from sil.rig import records
+from sil.rig.config import RunConfig
+from sil.rig.lockstep import run_lockstep
+from sil.rig.run import build_maneuver
+from sil.scenario.metrics import chatter_share, command_chatter, summarize
+
+WHEELS = ("FL", "FR", "RL", "RR")
+LOG: dict[str, list[np.ndarray]] = {}
+
+
+def _rec(key: str, value: object) -> None:
+    LOG.setdefault(key, []).append(np.array(value, dtype=float).ravel().copy())
+
+
+def _instrument() -> None:
+    step = controller.Controller.step
+    commands = actuation.Actuation.commands
+
+    def logged_step(self, sensors, reference):  # type: ignore[no-untyped-def]
+        if self.cycle == 0:
+            LOG.clear()  # the node's warm-up resets the controller: keep the run only
+        out = step(self, sensors, reference)
+        d = out.diagnostics
+        for key, val in (("demand", d.demand), ("fz_hat", d.fz_hat), ("f", d.f_alloc),
+                         ("alpha", d.slip_angle_rad), ("road", d.steer_target_rad),
+                         ("cmd_t", out.commands.torque_nm), ("cmd_s", out.commands.steer_rad)):
+            _rec(key, val)
+        return out
+
+    def logged_commands(self, torque_nm, steer_act_rad, torque_meas, steer_meas,
+                        wheel_speed=None, last_cmd=None):  # type: ignore[no-untyped-def]
+        _rec("tq_in", torque_nm)
+        _rec("st_in", steer_act_rad)
+        slip = self.limit_slip(list(torque_nm), wheel_speed) if wheel_speed is not None \
+            else torque_nm
+        _rec("tq_slip", slip)
+        tq, st = commands(self, torque_nm, steer_act_rad, torque_meas, steer_meas,
+                          wheel_speed, last_cmd)
+        _rec("tq_24", tq)
+        _rec("st_24", st)
+        _rec("s_o", self._est_steer if self._est_steer is not None else steer_meas)
+        return tq, st
+
+    controller.Controller.step = logged_step
+    actuation.Actuation.commands = logged_commands
+
+
+def _override(fields: dict[str, float]) -> None:
+    load = calibration.Calibration.load.__func__  # type: ignore[attr-defined]
+
+    def patched(cls, *args, **kwargs):  # type: ignore[no-untyped-def]
+        return dataclasses.replace(load(cls, *args, **kwargs), **fields)
+
+    calibration.Calibration.load = classmethod(patched)  # type: ignore[method-assign]
+
+
+def _p2(x: np.ndarray) -> np.ndarray:
+    return x[1:-1] - 0.5 * (x[:-2] + x[2:])
+
+
+def _reversals(x: np.ndarray, thr: float) -> int:
+    d = np.diff(x)
+    big = np.abs(d) > thr
+    return int(np.count_nonzero((np.sign(d[1:]) * np.sign(d[:-1]) < 0) & big[1:] & big[:-1]))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("maneuver")
+    for opt in ("load", "constraint", "objective", "steering", "compensation", "actuators",
+                "sensors"):
+        ap.add_argument(f"--{opt}")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--wheel", choices=WHEELS)
+    ap.add_argument("--window-s", type=float, default=0.5)
+    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="override a calibration field (SI units, as in Calibration)")
+    a = ap.parse_args()
+    fields = {}
+    for item in a.set:
+        key, _, val = item.partition("=")
+        fields[key] = float(val)
+    if fields:
+        _override(fields)
+    _instrument()
+    kw = {k: getattr(a, k) for k in ("load", "constraint", "objective", "steering",
+                                      "compensation", "actuators", "sensors")
+          if getattr(a, k) is not None}
+    cfg = RunConfig(maneuver=a.maneuver, mode="lockstep", seed=a.seed, **kw)
+    man = build_maneuver(cfg)
+    with tempfile.TemporaryDirectory() as d:
+        raw = run_lockstep(cfg, man.reference, man.duration_s, Path(d))
+    trace = records.build_trace(raw.plant_rows, raw.ecu_rows)
+    summ = summarize(man, trace)
+    ch = command_chatter(trace)
+    print(f"{a.maneuver} {kw} {fields}: max lateral error {summ.get('max_lateral_error_m')} m, "
+          f"cones {summ.get('cones_struck')}, worst chatter {100 * ch['worst']:.1f} % "
+          f"({ch['worst_signal']})")
+    L = {k: np.array(v) for k, v in LOG.items()}
+    r = calibration.Calibration.load(cfg.ecu_calibration().name).wheel_radius_m
+    steer_thr, tq_thr = math.radians(0.05), 5.0
+    print("reversal share per stage, % (steer: slip angle, eq. 35 target, eq. 24 input, "
+          "actuator model, eq. 24 output, limiter)")
+    for i, w in enumerate(WHEELS):
+        row = [f"{k} {100 * chatter_share(L[k][:, i], steer_thr):5.1f}"
+               for k in ("alpha", "road", "st_in", "s_o", "st_24", "cmd_s")]
+        print(f"  steer {w}: " + " | ".join(row))
+    for i, w in enumerate(WHEELS):
+        row = [f"fx*r {100 * chatter_share(L['f'][:, 2 * i] * r, tq_thr):5.1f}"]
+        row += [f"{k} {100 * chatter_share(L[k][:, i], tq_thr):5.1f}"
+                for k in ("tq_in", "tq_slip", "tq_24", "cmd_t")]
+        row.append(f"fy {100 * chatter_share(L['f'][:, 2 * i + 1], tq_thr / r):5.1f}")
+        row.append(f"fz_hat {100 * chatter_share(L['fz_hat'][:, i], tq_thr / r):5.1f}")
+        print(f"  torque {w}: " + " | ".join(row))
+    dem = L["demand"]
+    print("  demand Fx / Fy / Mz: " + " / ".join(
+        f"{100 * chatter_share(dem[:, j], 50.0):.1f}" for j in range(3)))
+    n = len(L["cmd_s"])
+    win = max(3, round(a.window_s / 0.01))
+    mu = calibration.Calibration.load(cfg.ecu_calibration().name).mu_nominal
+    print(f"per {a.window_s} s window: period-2 amplitude (deg, N, N m) and command reversals")
+    for k0 in range(0, n - win + 1, win):
+        seg = slice(k0, k0 + win)
+        dm = dem[seg]
+        parts = []
+        for i, w in enumerate(WHEELS):
+            if a.wheel and w != a.wheel:
+                continue
+            deg = np.degrees
+            fx, fy, fz = L["f"][seg, 2 * i], L["f"][seg, 2 * i + 1], L["fz_hat"][seg, i]
+            util = float(np.max(np.hypot(fx, fy) / (mu * np.maximum(fz, 1.0))))
+            parts.append(
+                f"{w}: alpha {np.std(_p2(deg(L['alpha'][seg, i]))):.3f} "
+                f"in {np.std(_p2(deg(L['st_in'][seg, i]))):.3f} "
+                f"cmd {np.std(_p2(deg(L['cmd_s'][seg, i]))):.3f} "
+                f"rev {_reversals(L['cmd_s'][seg, i], steer_thr):2d} | "
+                f"fy {np.std(_p2(fy)):4.0f} fx {np.std(_p2(fx)):4.0f} "
+                f"fz {np.std(_p2(fz)):3.0f} tq {np.std(_p2(L['cmd_t'][seg, i])):4.0f} "
+                f"rev {_reversals(L['cmd_t'][seg, i], tq_thr):2d} util {util:.3f}")
+        print(f"{k0 * 0.01:5.2f} s demand Fy {np.std(_p2(dm[:, 1])):4.0f} "
+              f"Mz {np.std(_p2(dm[:, 2])):4.0f} | " + " || ".join(parts))
+
+
+if __name__ == "__main__":
+    main()
