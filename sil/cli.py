@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import math
+import os
 import sys
+import threading
 from pathlib import Path
 
 from dbc.validate import (
@@ -214,12 +217,18 @@ def _cmd_busload(args: argparse.Namespace) -> int:
     return dbc_main(["busload", "--bitrate", str(args.bitrate)])
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The ``sil`` parser. Given the arguments to parse, a ``run`` or ``busload`` command
+    gets a parser without the study, sweep, envelope and fit-tire subcommands (whose
+    modules take a few hundred ms to import); anything else gets them all."""
+    command = next((a for a in argv if not a.startswith("-")), None) if argv is not None else None
     parser = OneLineParser(prog="sil", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     _add_run_parser(sub)
     p = sub.add_parser("busload", help="worst-case bus load of the DBC", error_prog="sil")
     p.add_argument("--bitrate", type=int, default=500_000)
+    if command in ("run", "busload"):
+        return parser
     from sil.study.runner import add_study_parser
     add_study_parser(sub)
     from sil.batch.cli import add_envelope_parser, add_sweep_parser
@@ -238,14 +247,63 @@ def run_parser() -> argparse.ArgumentParser:
     return sub.choices["run"]
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    from sil.batch.cli import cmd_envelope, cmd_sweep
+def _cmd_study(args: argparse.Namespace) -> int:
     from sil.study.runner import cmd_study
+
+    return cmd_study(args)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from sil.batch.cli import cmd_sweep
+
+    return cmd_sweep(args)
+
+
+def _cmd_envelope(args: argparse.Namespace) -> int:
+    from sil.batch.cli import cmd_envelope
+
+    return cmd_envelope(args)
+
+
+def _cmd_fit_tire(args: argparse.Namespace) -> int:
     from sil.tirefit import cmd_fit_tire
-    handlers = {"run": _cmd_run, "busload": _cmd_busload, "study": cmd_study,
-                "sweep": cmd_sweep, "envelope": cmd_envelope, "fit-tire": cmd_fit_tire}
+
+    return cmd_fit_tire(args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(argv).parse_args(argv)
+    handlers = {"run": _cmd_run, "busload": _cmd_busload, "study": _cmd_study,
+                "sweep": _cmd_sweep, "envelope": _cmd_envelope, "fit-tire": _cmd_fit_tire}
     return handlers[args.command](args)
+
+
+def entry() -> None:
+    """The ``sil`` command (console script, ``python -m sil``): :func:`main`, then, after
+    ``sil run``, an exit that skips the interpreter's teardown.
+
+    Tearing down the modules and some 10^5 objects of a run takes 0.1-0.3 s after
+    everything is written; the exit does what matters of a normal one first (flush the
+    standard streams, run the atexit handlers) and only when no other thread is left.
+    Any other command, an exception or a live thread exits normally.
+    """
+    argv = sys.argv[1:]
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    command = next((a for a in argv if not a.startswith("-")), None)
+    others = [t for t in threading.enumerate()
+              if t is not threading.main_thread() and not t.daemon and t.is_alive()]
+    if command != "run" or others or not (code is None or isinstance(code, int)):
+        sys.exit(code)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code or 0)
 
 
 if __name__ == "__main__":
