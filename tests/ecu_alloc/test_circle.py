@@ -26,7 +26,9 @@ def _socp(P: np.ndarray, c: np.ndarray) -> np.ndarray:
     solver = clarabel.DefaultSolver(sparse.csc_matrix(np.triu(P)), c, sparse.csc_matrix(A), b,
                                     [clarabel.SecondOrderConeT(3)] * 4, s)
     sol = solver.solve()
-    assert str(sol.status) == "Solved"
+    # AlmostSolved: Clarabel's reduced-accuracy tolerances (1e-5 relative gap) are met, far
+    # inside the 0.5 % / 2 % this oracle is compared at; seen on ill-conditioned draws
+    assert str(sol.status) in ("Solved", "AlmostSolved")
     return np.array(sol.x)
 
 
