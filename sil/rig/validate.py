@@ -37,6 +37,7 @@ RECORD_FILES = (
 def check_config(cfg: RunConfig) -> Maneuver:
     """Numbers in range, files loadable, fault specs well formed; the run's maneuver
     (built here once, through the maneuver cache, since building is its check)."""
+    maneuver_cache.max_bytes()  # a malformed $SIL_CACHE_MAX_MB is bad input too
     if cfg.maneuver not in maneuvers.NAMES:
         raise InputError(f"unknown maneuver {cfg.maneuver!r} (one of "
                          f"{', '.join(maneuvers.NAMES)})")
