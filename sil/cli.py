@@ -10,6 +10,7 @@ import os
 import sys
 import threading
 from pathlib import Path
+from typing import NoReturn
 
 from dbc.validate import (
     BUDGET_MS,
@@ -104,9 +105,10 @@ def _check_fmu(args: argparse.Namespace) -> None:
                      f"'actuators' parameter: --actuators {args.actuators} cannot apply")
 
 
-def _usage_error(message: str) -> None:
-    print(f"sil run: error: {message}", file=sys.stderr)
-    raise SystemExit(2)
+def _usage_error(message: str) -> NoReturn:
+    """Bad run input: an InputError, which ``sil run`` reports in one line (exit 2) and
+    ``sil sweep`` as a bad point of its spec."""
+    raise InputError(message)
 
 
 def run_config_from_args(args: argparse.Namespace) -> RunConfig:

@@ -87,7 +87,7 @@ def test_bad_map_is_a_one_line_error_exit_2(case, pointmass_fmu, pointmass_map, 
                   "--fmu-map", str(bad), "--out", str(tmp_path / "run")])
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("sil run: error: ") and expect in err[0], err
+    assert len(err) == 1 and err[0].startswith("sil: error: ") and expect in err[0], err
     assert not (tmp_path / "run").exists()  # nothing started
 
 
