@@ -28,7 +28,6 @@ import json
 import math
 import os
 import platform
-import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -353,6 +352,9 @@ def run_study(out: Path, vehicle: str = "default", quick: bool = False, force: b
 
 def add_study_parser(sub: argparse._SubParsersAction) -> None:
     """The ``sil study`` subcommand (hooked into sil/cli.py's subparsers)."""
+    from dbc.validate import Range, ranged
+    from sil.batch.cli import _scheduler
+
     p = sub.add_parser("study", help="run a study of many runs and write a report")
     p.add_argument("name", choices=["paper"], help="which study (paper: section IV)")
     p.add_argument("--out", type=Path, default=Path("runs/study-paper"),
@@ -364,8 +366,9 @@ def add_study_parser(sub: argparse._SubParsersAction) -> None:
                         "adds Table III verbatim and doubles the runtime)")
     p.add_argument("--mode", default="lockstep", choices=["lockstep", "realtime"],
                    help="lockstep (default, parallel) or realtime (one run at a time)")
-    p.add_argument("--jobs", type=int, default=None, help="parallel workers (default: all cores)")
-    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+    p.add_argument("--jobs", type=ranged(Range(1.0, 1e9), integer=True), default=None,
+                   metavar="N", help="parallel workers (default: all cores)")
+    p.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
                    help="run on this Dask scheduler instead of a local cluster (lockstep only)")
     p.add_argument("--force", action="store_true", help="re-run cached runs")
     p.add_argument("--cache", type=Path, default=None,
@@ -376,19 +379,42 @@ def add_study_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=cmd_study)
 
 
+def _unwritable(folder: Path) -> str | None:
+    """Why ``folder`` cannot take the study's files (made if missing), or None."""
+    if folder.exists() and not folder.is_dir():
+        return "exists and is not a folder"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        return f"cannot write ({exc.strerror or exc})"
+    return None
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     """Handler of ``sil study``: run, report, print where; non-zero if a run failed."""
+    from dbc.validate import fail
+    from sil.batch.engine import EngineError
+
     groups = None
     if args.groups:
         groups = [g.strip() for g in args.groups.split(",") if g.strip()]
         unknown = [g for g in groups if g not in GROUPS]
-        if unknown:
-            print(f"sil study: unknown groups {unknown}; choose from {list(GROUPS)}",
-                  file=sys.stderr)
-            return 2
-    results = run_study(args.out, vehicle=args.vehicle, quick=args.quick, force=args.force,
-                        jobs=args.jobs, mode=args.mode, progress=not args.quiet,
-                        cache_dir=args.cache, groups=groups, scheduler=args.scheduler)
+        if unknown or not groups:
+            fail("sil study", f"--groups: unknown groups {unknown}; choose from {list(GROUPS)}")
+    if args.scheduler is not None and args.mode != "lockstep":
+        fail("sil study", "--scheduler applies to --mode lockstep only")
+    for flag, folder in (("--out", args.out), ("--cache", args.cache)):
+        if folder is not None and (why := _unwritable(folder)):
+            fail("sil study", f"{flag} {folder}: {why}")
+    try:
+        results = run_study(args.out, vehicle=args.vehicle, quick=args.quick, force=args.force,
+                            jobs=args.jobs, mode=args.mode, progress=not args.quiet,
+                            cache_dir=args.cache, groups=groups, scheduler=args.scheduler)
+    except EngineError as exc:  # e.g. an unreachable scheduler: nothing ran
+        fail("sil study", str(exc))
     print(f"sil study: {results['distinct_runs']} distinct runs "
           f"({results['executed_runs']} executed, {results['failed_runs']} failed) in "
           f"{results['total_wall_s']:.1f} s; report {args.out / 'report.md'}")

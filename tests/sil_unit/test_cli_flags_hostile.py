@@ -1,4 +1,4 @@
-"""Bad run inputs of ``sil run`` and reached through a sweep: one line
+"""Bad flags of ``sil study`` and bad run inputs reached through a sweep: one line
 ``PROG: error: ...``, exit 2, no traceback, nothing run.
 
 Oracle: the house rule for bad input (README: one-line error, exit 2).
@@ -9,6 +9,7 @@ from __future__ import annotations
 import pytest
 
 from sil.batch import params
+from sil.batch.engine import EngineError
 from sil.batch.params import SpecError
 from sil.cli import main as sil_main
 
@@ -20,6 +21,53 @@ def _one_line_exit_2(argv: list[str], capsys) -> str:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "Traceback" not in err[0], err
     return err[0]
+
+
+@pytest.fixture
+def no_study(monkeypatch):
+    """Fail the test if the study would start."""
+    from sil.study import runner
+
+    def started(*a, **k):
+        raise AssertionError("the study started")
+
+    monkeypatch.setattr(runner, "run_study", started)
+    return runner
+
+
+@pytest.mark.parametrize(("flags", "needle"), [
+    (["--out", "{file}"], "--out {file}: exists and is not a folder"),
+    (["--out", "/proc/no/such"], "--out /proc/no/such: cannot write"),
+    (["--cache", "{file}"], "--cache {file}: exists and is not a folder"),
+    (["--jobs", "0"], "argument --jobs: expected a number in [1, 1e+09]"),
+    (["--jobs", "many"], "argument --jobs"),
+    (["--scheduler", "nohost"], "argument --scheduler: expected tcp://HOST:PORT"),
+    (["--groups", "Z"], "--groups: unknown groups ['Z']"),
+    (["--groups", ","], "--groups: unknown groups []"),
+    (["--mode", "realtime", "--scheduler", "tcp://127.0.0.1:1"],
+     "--scheduler applies to --mode lockstep only"),
+])
+def test_study_bad_flags(flags, needle, tmp_path, capsys, no_study) -> None:
+    file = tmp_path / "a_file"
+    file.write_text("")
+    argv = ["study", "paper", "--out", str(tmp_path / "out"),
+            *[f.replace("{file}", str(file)) for f in flags]]
+    line = _one_line_exit_2(argv, capsys)
+    assert line.startswith("sil study: error: ")
+    assert needle.replace("{file}", str(file)) in line, line
+
+
+def test_study_unreachable_scheduler_is_one_line(tmp_path, capsys, monkeypatch) -> None:
+    from sil.study import runner
+
+    def unreachable(*a, **k):
+        raise EngineError("cannot reach the Dask scheduler at tcp://127.0.0.1:1: Timed out")
+
+    monkeypatch.setattr(runner, "run_study", unreachable)
+    line = _one_line_exit_2(["study", "paper", "--out", str(tmp_path), "--scheduler",
+                             "tcp://127.0.0.1:1"], capsys)
+    assert line == ("sil study: error: cannot reach the Dask scheduler at tcp://127.0.0.1:1: "
+                    "Timed out")
 
 
 def test_sil_run_bad_fmu_says_sil_error(tmp_path, capsys) -> None:
