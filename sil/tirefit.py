@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import re
-import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 import ecu.calibration
+from dbc.validate import MU, fail, ranged
 from ecu.tire import brush_forces
 from plant.params import VehicleParams
 from plant.tire import TIRE_MODELS, tire_forces_grid
@@ -251,32 +252,47 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fit-tire", help="fit the ECU's brush tire to the plant's tire on a "
                                         "virtual test rig")
     p.add_argument("--vehicle", default="default", help="default | paper | PATH to a preset")
-    p.add_argument("--calibration", help="calibration to write: default | paper | PATH "
-                                         "(default: the vehicle's name)")
-    p.add_argument("--mu", type=float, default=1.0, help="rig road friction (default 1)")
+    p.add_argument("--calibration", help="calibration to write (with --write): default | paper "
+                                         "| PATH (default: the vehicle's name)")
+    p.add_argument("--mu", type=ranged(MU), default=1.0,
+                   help=f"rig road friction, in {MU} (default 1)")
     p.add_argument("--write", action="store_true", help="write the fit into the calibration")
+
+
+def _target(args: argparse.Namespace) -> Path | None:
+    """The calibration file ``--write`` writes, checked before the fit runs (loads, has
+    the keys the fit sets, may be written), or None without ``--write``."""
+    if not args.write:
+        if args.calibration is not None:
+            fail("sil fit-tire", "--calibration names the file --write writes; add --write")
+        return None
+    cal = args.calibration or (args.vehicle if args.vehicle in ("default", "paper") else None)
+    if cal is None:
+        fail("sil fit-tire", "--write with a vehicle file needs --calibration")
+    path = calibration_path(cal)
+    if not path.is_file():
+        fail("sil fit-tire", f"--calibration: no calibration file {path}")
+    try:
+        ecu.calibration.Calibration.load(str(path))
+    except ValueError as exc:
+        fail("sil fit-tire", f"--calibration: {exc}")
+    if not os.access(path, os.W_OK):
+        fail("sil fit-tire", f"--calibration {path}: cannot write")
+    return path
 
 
 def cmd_fit_tire(args: argparse.Namespace) -> int:
     try:
         car = VehicleParams.load(args.vehicle)
     except ValueError as exc:  # PresetError, SensorConfigError: one line naming file and key
-        print(f"sil: {exc}", file=sys.stderr)
-        return 2
-    if not args.mu > 0.0:
-        print("sil: --mu must be positive", file=sys.stderr)
-        return 2
+        fail("sil fit-tire", f"--vehicle: {exc}")
+    path = _target(args)
     fit = fit_brush(car, args.mu)
     print(format_report(car, fit))
-    if args.write:
-        cal = args.calibration or (args.vehicle if args.vehicle in ("default", "paper") else None)
-        if cal is None:
-            print("sil: --write with a vehicle file needs --calibration", file=sys.stderr)
-            return 2
-        path = calibration_path(cal)
-        if not path.is_file():
-            print(f"sil: no calibration file {path}", file=sys.stderr)
-            return 2
-        write_calibration(path, fit.values())
+    if path is not None:
+        try:
+            write_calibration(path, fit.values())
+        except (OSError, ValueError) as exc:
+            fail("sil fit-tire", f"--calibration: {exc}")
         print(f"written to {path}")
     return 0

@@ -100,21 +100,53 @@ def test_cli_fit_tire_writes_and_reports(tmp_path, capsys):
     assert cal.ca_per_fz == pytest.approx(fit.ca_per_fz, abs=1e-4)
 
 
+def _exit_2(argv: list[str], capsys) -> str:
+    """``sil`` with ``argv``: exit 2 and the one error line it printed."""
+    with pytest.raises(SystemExit) as exc:
+        sil_main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0], err
+    return err[0]
+
+
 def test_bad_input_exits_2(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text((PRESET_DIR / "default.toml").read_text().replace(
         'model = "magic-formula"', 'model = "mf"'))
-    assert sil_main(["fit-tire", "--vehicle", str(bad)]) == 2
-    with pytest.raises(SystemExit) as exc:  # sil run: one line "sil: error: ...", exit 2
-        sil_main(["run", "dlc", "--mode", "lockstep", "--vehicle", str(bad)])
-    assert exc.value.code == 2
+    assert _exit_2(["fit-tire", "--vehicle", str(bad)], capsys) == (
+        f"sil fit-tire: error: --vehicle: {bad}: [tire] model = 'mf' is not one of "
+        "'magic-formula', 'brush'")
+    # sil run: one line "sil: error: ...", exit 2
+    _exit_2(["run", "dlc", "--mode", "lockstep", "--vehicle", str(bad)], capsys)
     good = tmp_path / "good.toml"
     shutil.copy(PRESET_DIR / "default.toml", good)
-    assert sil_main(["fit-tire", "--vehicle", str(good), "--write"]) == 2
-    assert sil_main(["fit-tire", "--mu", "0"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err[0] == f"sil: {bad}: [tire] model = 'mf' is not one of 'magic-formula', 'brush'"
-    assert "needs --calibration" in err[2]
+    assert "needs --calibration" in _exit_2(["fit-tire", "--vehicle", str(good), "--write"],
+                                            capsys)
+    for mu in ("0", "nan", "inf", "-1", "2"):
+        assert "[0.05, 1.5]" in _exit_2(["fit-tire", "--mu", mu], capsys)
+
+
+@pytest.mark.parametrize(("text", "needle"), [
+    (None, "no calibration file"),
+    ("garbage = [", "not valid TOML"),
+    ("", "missing"),
+])
+def test_a_bad_calibration_to_write_is_refused_before_the_fit(tmp_path, capsys, text,
+                                                              needle):
+    """The file --write would change is checked first: nothing is fitted or written."""
+    path = tmp_path / "cal.toml"
+    if text is not None:
+        path.write_text(text)
+    line = _exit_2(["fit-tire", "--calibration", str(path), "--write"], capsys)
+    assert line.startswith("sil fit-tire: error: --calibration") and needle in line, line
+    assert capsys.readouterr().out == ""  # no fit report: refused before the fit
+    if text is not None:
+        assert path.read_text() == text
+
+
+def test_calibration_without_write_is_refused(capsys):
+    assert "add --write" in _exit_2(["fit-tire", "--calibration", "paper"], capsys)
 
 
 def test_curve_summary_reads_the_peaks():
