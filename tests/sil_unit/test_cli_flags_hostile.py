@@ -88,3 +88,42 @@ def test_a_sweep_point_with_a_missing_fmu_is_a_spec_error(tmp_path) -> None:
         params.point_config({"maneuver": "dlc", "plant_fmu": str(tmp_path / "none.fmu")})
     with pytest.raises(SpecError, match=r"--fmu-map needs --plant-fmu"):
         params.point_config({"maneuver": "dlc", "fmu_map": str(tmp_path / "m.toml")})
+
+
+@pytest.mark.parametrize(("out", "needle"), [
+    ("{file}/x.fmu", "{file} is not a folder"),
+    ("/proc/no/such/x.fmu", "cannot make its folder"),
+    ("{dir}.fmu", "is a folder"),
+    ("plant.zip", "must end in .fmu"),
+])
+def test_fmu_build_bad_out_is_one_line(out, needle, tmp_path, capsys) -> None:
+    from plant.fmu.__main__ import main as fmu_main
+
+    file = tmp_path / "a_file"
+    file.write_text("")
+    (tmp_path / "d.fmu").mkdir()
+    subs = {"{file}": str(file), "{dir}": str(tmp_path / "d")}
+    for k, v in subs.items():
+        out, needle = out.replace(k, v), needle.replace(k, v)
+    with pytest.raises(SystemExit) as exc:
+        fmu_main(["build", "--out", out])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("python -m plant.fmu: error: "), err
+    assert needle in err[0], err
+
+
+def test_fmu_build_a_failed_write_is_one_line(tmp_path, capsys, monkeypatch) -> None:
+    import plant.fmu.build as fmu_build
+    from plant.fmu.__main__ import main as fmu_main
+
+    def full(out, vehicle="default"):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(fmu_build, "build_fmu", full)
+    with pytest.raises(SystemExit) as exc:
+        fmu_main(["build", "--out", str(tmp_path / "x.fmu")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"python -m plant.fmu: error: --out {tmp_path / 'x.fmu'}: cannot write "
+                   "(No space left on device)"]
