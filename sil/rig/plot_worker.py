@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
+import signal
 import traceback
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -27,10 +28,17 @@ def render(man, label: str, trace, out: Path) -> None:
 
 
 def _serve(conn: Connection) -> None:
+    # Ctrl-C reaches the whole process group: the run stops on it and still hands this
+    # worker its (partial) trace, so the worker ignores it and exits when its pipe closes
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked across the fork
     try:
         import sil.rig.plots  # noqa: F401  (the slow import, overlapped with the run)
 
-        job = conn.recv()
+        try:
+            job = conn.recv()
+        except EOFError:  # the run ended without a trace
+            return
         if job is None:
             return
         render(*job)
@@ -49,11 +57,18 @@ class PlotWorker:
         self._conn: Connection | None = None
         self._proc = None
         self._inline: tuple | None = None
+        self._lost: str | None = None
         if "fork" in mp.get_all_start_methods():
             parent, child = mp.get_context("fork").Pipe()
             self._proc = mp.get_context("fork").Process(target=_serve, args=(child,),
                                                          daemon=True, name="sil-plots")
-            self._proc.start()
+            # SIGINT blocked until the child ignores it: a Ctrl-C during the start-up
+            # cannot kill it with a traceback
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            try:
+                self._proc.start()
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
             child.close()
             self._conn = parent
 
@@ -62,7 +77,19 @@ class PlotWorker:
         if self._conn is None:
             self._inline = (man, label, trace, out)
             return
-        self._conn.send((man, label, trace, out))
+        try:
+            self._conn.send((man, label, trace, out))
+        except OSError:  # the worker died (e.g. a SIGTERM to the process group)
+            self._lost = self._gone()
+
+    def _gone(self) -> str:
+        assert self._proc is not None
+        self._proc.join(timeout=5.0)
+        code = self._proc.exitcode
+        if code is not None and code < 0:
+            with contextlib.suppress(ValueError):
+                return f"plot worker killed by {signal.Signals(-code).name}"
+        return f"plot worker exited (exit code {code})"
 
     def cancel(self) -> None:
         """Stop the worker without rendering (the run failed before its trace existed)."""
@@ -82,10 +109,12 @@ class PlotWorker:
             except Exception as exc:
                 return f"{type(exc).__name__}: {exc}"
             return None
+        if self._lost is not None:
+            return self._lost
         try:
             err = self._conn.recv()
-        except EOFError:
-            err = "plot worker exited without a result"
+        except (EOFError, OSError):
+            return self._gone()
         self._proc.join()
         if err is None and self._proc.exitcode != 0:
             err = f"plot worker exit code {self._proc.exitcode}"

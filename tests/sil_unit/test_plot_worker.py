@@ -31,3 +31,31 @@ def test_worker_reports_a_failed_figure(tmp_path: Path) -> None:
     worker.submit(None, "afv", None, tmp_path)
     err = worker.join()
     assert err is not None and "Error" in err
+
+
+def test_worker_ignores_sigint(tmp_path: Path) -> None:
+    """Ctrl-C reaches the whole process group; the worker survives it (the run stops and
+    still hands over its trace). The worker blocks SIGINT from the fork on, so the signal
+    may come at once."""
+    import os
+    import signal
+
+    worker = PlotWorker()
+    os.kill(worker._proc.pid, signal.SIGINT)
+    worker.submit(None, "afv", None, tmp_path)  # a bad job: the worker answers with an error
+    err = worker.join()
+    assert err is not None and "Error" in err, err
+    assert worker._proc.exitcode == 0
+
+
+def test_a_killed_worker_is_an_error_line_not_a_broken_pipe(tmp_path: Path) -> None:
+    """A SIGTERM to the process group kills the worker; the run's submit and join then
+    report it in one line instead of raising BrokenPipeError."""
+    import os
+    import signal
+
+    worker = PlotWorker()
+    os.kill(worker._proc.pid, signal.SIGTERM)
+    worker._proc.join()
+    worker.submit(None, "afv", None, tmp_path)
+    assert worker.join() == "plot worker killed by SIGTERM"
