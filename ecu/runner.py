@@ -94,6 +94,10 @@ class RunnerStats:
     compute_to_sent_ms: list[float] = field(default_factory=list)
 
 
+#: EcuCore.summary() keys that are a time on the core's clock
+EVENT_TIME_KEYS = ("feedback_first_mismatch_s", "foreign_first_seen_s")
+
+
 class EcuRunner:
     """Drives an :class:`EcuCore` on a bus with a fixed-period, deadline-checked schedule."""
 
@@ -125,6 +129,7 @@ class EcuRunner:
         self.sleep = sleep
         self.stats = RunnerStats()
         self._stop = False
+        self._t0_s: float | None = None  # the first release, once run() has aligned
         self._last_sensor_rx = float("nan")
         self._last_command_sent = -math.inf
         self._sensor_ids = dbc.SENSOR_FRAME_IDS
@@ -235,6 +240,7 @@ class EcuRunner:
     def run(self, duration_s: float | None = None, align_timeout_s: float = 10.0) -> RunnerStats:
         """Run until ``duration_s`` has passed since the first release, or stop()."""
         t0 = self._align(align_timeout_s)
+        self._t0_s = t0
         sched = PeriodicSchedule(self.period_s, self.budget_s, t0_s=t0, clock=self.clock,
                                  sleep=self.sleep)
         overran = False
@@ -298,7 +304,13 @@ class EcuRunner:
     def summary(self) -> dict:
         """Everything the SIL summary needs from the ECU side."""
         s = self.stats
-        return self.core.summary() | {
+        core = self.core.summary()
+        # the core stamps events on the runner's clock (monotonic); the summary gives them
+        # in seconds since the first release, the run time lockstep reports them in
+        for key in EVENT_TIME_KEYS:
+            if core.get(key) is not None and self._t0_s is not None:
+                core[key] = core[key] - self._t0_s
+        return core | {
             "cycles": s.cycles,
             "overruns": s.overruns,
             "missed_command_periods": s.missed_command_periods,

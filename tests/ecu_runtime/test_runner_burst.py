@@ -226,3 +226,27 @@ def test_echoes_of_sent_frames_are_taken_before_the_next_release() -> None:
     for t_release in releases:
         first = next(fid for t, fid in core.fed_at if t >= t_release)
         assert first in dbc.SENSOR_FRAME_IDS, (t_release, hex(first))
+
+
+def test_summary_event_times_are_seconds_since_the_first_release() -> None:
+    """The core stamps the first foreign frame and the first feedback mismatch on the
+    runner's (monotonic) clock; the summary gives them as run time, as lockstep does.
+    Oracle: bursts scripted from t = 0 every 10 ms; the alignment watches five bursts and
+    releases at the start of the fifth (phase 0, the clock at its first frame): 0.04 s."""
+
+    class EventCore(StubCore):
+        def summary(self) -> dict:
+            return {"foreign_first_seen_s": 0.0731, "feedback_first_mismatch_s": None,
+                    "own_command_echoes": 7}
+
+    clock = FakeClock()
+    bus = ScriptedBus(clock)
+    runner = EcuRunner(EventCore(), bus, period_s=PERIOD_S, clock=clock,  # type: ignore[arg-type]
+                       sleep=lambda dt: setattr(clock, "t", clock.t + dt))
+    for k in range(12):
+        send_burst(bus, k * PERIOD_S, burst_ids(k))
+    runner.run(duration_s=0.03)
+    s = runner.summary()
+    assert s["foreign_first_seen_s"] == pytest.approx(0.0331, abs=1e-12)
+    assert s["feedback_first_mismatch_s"] is None
+    assert s["own_command_echoes"] == 7
