@@ -7,6 +7,7 @@ import atexit
 import json
 import math
 import os
+import signal
 import sys
 import threading
 from pathlib import Path
@@ -249,6 +250,36 @@ def run_parser() -> argparse.ArgumentParser:
     return sub.choices["run"]
 
 
+class _Terminated(BaseException):
+    """SIGTERM during a batch command, raised where it lands so the cluster is shut down."""
+
+
+def _interruptible(command: str, handler):
+    """Run a batch command (study, sweep, envelope) so that Ctrl-C or SIGTERM shuts its
+    Dask cluster down and ends in one line and exit 130/143 (runs finished so far stay
+    in the cache, so running the same command again continues)."""
+
+    def on_term(signum: int, frame: object) -> None:
+        raise _Terminated
+
+    def run(args: argparse.Namespace) -> int:
+        previous = signal.signal(signal.SIGTERM, on_term)
+        try:
+            return handler(args)
+        except (KeyboardInterrupt, _Terminated) as exc:
+            by, code = (("SIGINT", 130) if isinstance(exc, KeyboardInterrupt)
+                        else ("SIGTERM", 143))
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+        out = getattr(args, "out", None)
+        cache = getattr(args, "cache", None) or (Path(out) / "runs" if out else "its cache")
+        print(f"sil {command}: interrupted by {by}; the runs finished so far are kept in "
+              f"{cache} (the same command continues from there)", file=sys.stderr)
+        return code
+
+    return run
+
+
 def _cmd_study(args: argparse.Namespace) -> int:
     from sil.study.runner import cmd_study
 
@@ -276,8 +307,10 @@ def _cmd_fit_tire(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(argv).parse_args(argv)
-    handlers = {"run": _cmd_run, "busload": _cmd_busload, "study": _cmd_study,
-                "sweep": _cmd_sweep, "envelope": _cmd_envelope, "fit-tire": _cmd_fit_tire}
+    handlers = {"run": _cmd_run, "busload": _cmd_busload,
+                "study": _interruptible("study", _cmd_study),
+                "sweep": _interruptible("sweep", _cmd_sweep),
+                "envelope": _interruptible("envelope", _cmd_envelope), "fit-tire": _cmd_fit_tire}
     return handlers[args.command](args)
 
 

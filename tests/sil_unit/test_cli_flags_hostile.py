@@ -127,3 +127,49 @@ def test_fmu_build_a_failed_write_is_one_line(tmp_path, capsys, monkeypatch) -> 
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"python -m plant.fmu: error: --out {tmp_path / 'x.fmu'}: cannot write "
                    "(No space left on device)"]
+
+
+def _batch_args(tmp_path):
+    import argparse
+
+    return argparse.Namespace(out=tmp_path / "out", cache=None)
+
+
+def test_a_batch_command_interrupted_by_ctrl_c_is_one_line_and_130(tmp_path, capsys) -> None:
+    from sil.cli import _interruptible
+
+    def handler(args):
+        raise KeyboardInterrupt
+
+    assert _interruptible("sweep", handler)(_batch_args(tmp_path)) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"sil sweep: interrupted by SIGINT; the runs finished so far are kept in "
+                   f"{tmp_path / 'out' / 'runs'} (the same command continues from there)"]
+
+
+def test_a_batch_command_stopped_by_sigterm_unwinds_and_is_143(tmp_path, capsys) -> None:
+    """SIGTERM raises where it lands, so the command's context managers (the Dask
+    cluster) close; the previous SIGTERM handler is restored afterwards."""
+    import os
+    import signal
+    import time
+
+    from sil.cli import _interruptible
+
+    closed = []
+
+    def handler(args):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(60)  # interrupted by the handler's exception at once
+        finally:
+            closed.append(True)
+        return 0
+
+    before = signal.getsignal(signal.SIGTERM)
+    assert _interruptible("study", handler)(_batch_args(tmp_path)) == 143
+    assert closed == [True]
+    assert signal.getsignal(signal.SIGTERM) == before
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("sil study: interrupted by SIGTERM; "), err
+
