@@ -11,6 +11,7 @@ a command at the internal step after it arrives).
 from __future__ import annotations
 
 import collections
+import gc
 import queue
 import time
 import uuid
@@ -20,6 +21,7 @@ from pathlib import Path
 import can
 from can.interfaces.virtual import VirtualBus
 
+from dbc.codec import MESSAGE_SLOTS_KNOWN
 from ecu.node import EcuCore, cycle_row
 from ecu.options import Options
 from ecu.reference import Reference
@@ -28,8 +30,10 @@ from plant import Plant, VehicleParams
 from plant.core import PlantCore
 from plant.fmu.host import FmuPlant
 from sil.rig.config import RunConfig
-from sil.rig.records import RunRecords
+from sil.rig.records import BusLogWriter, RunRecords
 from sil.scenario.metrics import percentiles
+
+GC_PERIODS = 100  # lockstep cycles between two young-generation collections
 
 
 class _SingleThreadQueue(collections.deque):
@@ -94,13 +98,43 @@ class LockstepBus(VirtualBus):
             if bus_queue is own:
                 continue
             if rx is None:
-                rx = can.Message(
-                    timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
-                    is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-                    is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=bytearray(msg.data),
-                    channel=None, is_rx=True,
-                )
+                rx = received_copy(msg)
             bus_queue.append(rx)
+
+
+def received_copy_reference(msg: can.Message) -> can.Message:
+    """The frame as a receiver gets it off the virtual wire: the sender's fields, a copy
+    of its data, no channel, ``is_rx``."""
+    return can.Message(
+        timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
+        is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+        is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=bytearray(msg.data),
+        channel=None, is_rx=True,
+    )
+
+
+def received_copy(msg: can.Message) -> can.Message:
+    """``received_copy_reference`` with the message's slots stored directly (the
+    constructor's work for these arguments; tested equal)."""
+    if not MESSAGE_SLOTS_KNOWN:
+        return received_copy_reference(msg)
+    rx = _new_object(can.Message)
+    rx.timestamp = msg.timestamp
+    rx.arbitration_id = msg.arbitration_id
+    rx.is_extended_id = msg.is_extended_id
+    rx.is_remote_frame = remote = msg.is_remote_frame
+    rx.is_error_frame = msg.is_error_frame
+    rx.channel = None
+    rx.is_fd = False
+    rx.is_rx = True
+    rx.bitrate_switch = False
+    rx.error_state_indicator = False
+    rx.data = bytearray() if remote else bytearray(msg.data)
+    rx.dlc = msg.dlc
+    return rx
+
+
+_new_object = object.__new__
 
 
 def received(bus: can.BusABC) -> list[can.Message]:
@@ -191,20 +225,31 @@ def run_lockstep(
             send(foreign_bus, frame, frame.timestamp)
 
     n_cycles = round(duration_s / period_s)
+    # Garbage collection as in the real-time ECU (ecu.rt): the heap built so far (modules,
+    # maneuver, solver, JIT kernels) is frozen out of the collector's reach, automatic
+    # passes are off, and the young generation is collected once per GC_PERIODS cycles.
+    # The loop makes no reference cycles of its own (its rows are kept, the rest is freed
+    # by reference counting), so the automatic older-generation passes over the growing
+    # rows (tens of milliseconds per DLC) found nothing; a cycle made anyway (a fault
+    # path) is still collected within GC_PERIODS cycles.
+    gc_enabled = gc.isenabled()
+    gc.freeze()
+    gc.disable()
     t_wall = time.perf_counter()
     first_cycle_unix_s: float | None = None
-    with can.BLFWriter(out / "bus.blf") as blf:
+    with BusLogWriter(out / "bus.blf", background=True) as blf:
 
         def log_wire() -> int:
             msgs = logger_bus.drain()
-            for msg in msgs:
-                blf.on_message_received(msg)
+            blf.log(msgs)
             return len(msgs)
 
         try:
             for k in range(n_cycles + 1):
                 if stop is not None and stop():
                     break
+                if k % GC_PERIODS == GC_PERIODS - 1:
+                    gc.collect(0)
                 t_k = k * period_s
                 clock.t = t_k
                 sensor_frames = plant_core.publish(t_k)  # the car keeps rolling after a kill
@@ -244,6 +289,9 @@ def run_lockstep(
                         plant_core.receive(msg, t_cmd)
                 plant_core.integrate_to(t_k + period_s)
         finally:
+            gc.unfreeze()
+            if gc_enabled:
+                gc.enable()
             close = getattr(plant, "close", None)
             if close is not None:
                 close()

@@ -28,6 +28,7 @@ import json
 import math
 import os
 import platform
+import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -415,6 +416,10 @@ def cmd_study(args: argparse.Namespace) -> int:
                             cache_dir=args.cache, groups=groups, scheduler=args.scheduler)
     except EngineError as exc:  # e.g. an unreachable scheduler: nothing ran
         fail("sil study", str(exc))
+    except KeyboardInterrupt:
+        print("sil study: interrupted; the runs that finished are in the cache, run the "
+              "same command to go on", file=sys.stderr)
+        return 130
     print(f"sil study: {results['distinct_runs']} distinct runs "
           f"({results['executed_runs']} executed, {results['failed_runs']} failed) in "
           f"{results['total_wall_s']:.1f} s; report {args.out / 'report.md'}")
