@@ -652,7 +652,7 @@ class _Receiver:
         if len(data) != spec.length or msg.dlc != spec.length:
             return self._reject("length")
         decoded = decode(data)
-        if decoded.__class__ is str:
+        if isinstance(decoded, str):
             return self._reject(decoded)
         counter, values = decoded
         t = self._clock() if now is None else now

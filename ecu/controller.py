@@ -134,8 +134,8 @@ class _Sanitiser:
                 faults.append(name)
         a0, a1, a2, a3, a4 = [sd.get(name) for name in _ARRAY_NAMES]
         if _is_c4(a0) and _is_c4(a1) and _is_c4(a2) and _is_c4(a3) and _is_c4(a4):
-            mask = sanitise_arrays(a0, a1, a2, a3, a4, *[gd[name] for name in _ARRAY_NAMES],
-                                   self._bounds)
+            b0, b1, b2, b3, b4 = [gd[name] for name in _ARRAY_NAMES]
+            mask = sanitise_arrays(a0, a1, a2, a3, a4, b0, b1, b2, b3, b4, self._bounds)
             if mask:
                 faults.extend(n for k, n in enumerate(_ARRAY_NAMES) if mask >> k & 1)
         else:

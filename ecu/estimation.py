@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Any
 
 from dbc.types import Sensors
 from ecu.calibration import Calibration
@@ -159,7 +160,7 @@ class SignalConditioner:
         c, sn = math.cos(psi), math.sin(psi)
         x = self.px(s.x_m, vx * c - vy * sn)
         y = self.py(s.y_m, vx * sn + vy * c)
-        changes = dict(
+        changes: dict[str, Any] = dict(
             heading_rad=psi, vx_mps=vx, vy_mps=vy, x_m=x, y_m=y,
             yaw_rate_rad_s=self.yaw_rate(r_raw), ax_mps2=self.ax(s.ax_mps2),
             ay_mps2=self.ay(s.ay_mps2), az_mps2=self.az(self.az_dc(s.az_mps2)),

@@ -333,8 +333,9 @@ class MotionController:
         integ[0] = self.int_speed
         integ[1] = self.int_yaw
         prev = self._prev
-        has_prev = achieved is not None and last_demand is not None
-        if has_prev:
+        has_prev = False
+        if achieved is not None and last_demand is not None:
+            has_prev = True
             prev[0], prev[1], prev[2] = achieved
             prev[3], prev[4], prev[5] = last_demand
         out = self._demand

@@ -100,8 +100,9 @@ class SafetyMonitor:
                 return "too_often"
         names, signal_limits = self._signals[fid]
         ref = self._ref
-        prev = [ref[n] for n in names]
-        if None in prev:
+        prev_or_none = [ref[n] for n in names]
+        prev = [p for p in prev_or_none if p is not None]
+        if len(prev) != len(prev_or_none):
             return "unanchored"
         # magnitude, then rate against the references, signal by signal (the rule of
         # limits.check_command_raw, in the frame's signal order)
