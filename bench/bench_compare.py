@@ -118,8 +118,10 @@ def commonroad_mb_rtf(sim_s: float) -> float:
     return sim_s / wall
 
 
-def _ecu_shaped_qp(rng: np.random.Generator) -> tuple[np.ndarray, ...]:
-    """P, c, G, h of an allocation-shaped QP: 8 scaled forces, 8 octagon rows per wheel."""
+def _ecu_shaped_qp(rng: np.random.Generator, edges: int = 8) -> tuple[np.ndarray, ...]:
+    """P, c, G, h of an allocation-shaped QP: 8 scaled forces, ``edges`` polygon rows per
+    wheel (8: the octagon, the size the goal names; 24: the AFV polygons the default ECU
+    solves)."""
     a, b, half_track = 1.2, 1.5, 0.8
     delta = rng.uniform(-0.1, 0.1, 4)
     pos = [(a, half_track), (a, -half_track), (-b, half_track), (-b, -half_track)]
@@ -134,21 +136,21 @@ def _ecu_shaped_qp(rng: np.random.Generator) -> tuple[np.ndarray, ...]:
     W = np.diag([1.0, 1.0, 1.0])
     P = 2.0 * Ms.T @ W @ Ms + 2e-3 * np.eye(8)
     c = -2.0 * Ms.T @ W @ d
-    ang = np.arange(8) * (2.0 * math.pi / 8)
+    ang = np.arange(edges) * (2.0 * math.pi / edges)
     normals = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    G = np.zeros((32, 8))
+    G = np.zeros((4 * edges, 8))
     for i in range(4):
-        G[8 * i:8 * i + 8, 2 * i:2 * i + 2] = normals
-    h = np.full(32, math.cos(math.pi / 8))
+        G[edges * i:edges * i + edges, 2 * i:2 * i + 2] = normals
+    h = np.full(4 * edges, math.cos(math.pi / edges))
     return P, c, G, h
 
 
-def piqp_solve_us(n: int) -> tuple[float, float]:
+def piqp_solve_us(n: int, edges: int = 8) -> tuple[float, float]:
     """p50, p99 of a bare piqp update+solve (us) over n allocation-shaped problems."""
     import piqp
 
     rng = np.random.default_rng(7)
-    problems = [_ecu_shaped_qp(rng) for _ in range(n)]
+    problems = [_ecu_shaped_qp(rng, edges) for _ in range(n)]
     s = piqp.DenseSolver()
     s.settings.max_iter = 50
     s.settings.eps_abs = 1e-8
@@ -349,6 +351,10 @@ def main(argv: list[str] | None = None) -> int:
     cr_rtf, note = _try(commonroad_mb_rtf, 0.5 if short else 2.0)
     pq, pq_note = _try(piqp_solve_us, 300 if short else 3000)
     pq50, pq99 = pq if pq is not None else (None, None)
+    # context: the default ECU's QP has 24 AFV half-planes per wheel (96 rows), three times
+    # the goal's anchor; the step is also quoted against a piqp solve of that size
+    pq_afv, _ = _try(piqp_solve_us, 300 if short else 3000, 24)
+    pq_afv50 = pq_afv[0] if pq_afv is not None else None
     figs: list[Figure] = [
         Figure("CommonRoad MB, RK4 1 ms [anchor]", cr_rtf, "x RT", ref, ref_s, note=note),
         Figure("bare piqp update+solve p50 [anchor]", pq50, "us", ref, ref_s, note=pq_note),
@@ -383,6 +389,9 @@ def main(argv: list[str] | None = None) -> int:
     s50, s99, a50 = st if st is not None else (None, None, None)
     rel("Controller.step p50", s50, "us", "piqp p50", pq50, 2.5, False, note)
     rel("Controller.step p99", s99, "us", "piqp p99", pq99, 6.0, False, note)
+    rel("  step p50 vs 96-row piqp", s50, "us", "piqp 8x96 p50", pq_afv50, math.inf, False,
+        note, goal_txt="(context: AFV-size QP)")
+    figs[-1].met = None
     rel("  allocation p50", a50, "us", "piqp p50", pq50, math.inf, False, note,
         goal_txt="(context: no goal)")
     figs[-1].met = None
