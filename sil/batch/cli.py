@@ -17,15 +17,17 @@ from pathlib import Path
 from dbc.validate import ANY_FINITE, Range, ranged
 from sil.batch.engine import EngineError
 from sil.batch.params import SpecError
+from sil.rig.validate import unwritable
 
 
 def _scheduler(text: str) -> str:
+    original = text
     if "://" not in text:
         text = f"tcp://{text}"
     proto, _, rest = text.partition("://")
     host, _, port = rest.rpartition(":")
     if proto not in ("tcp", "tls", "inproc", "ws", "wss") or not host or not port.isdigit():
-        raise argparse.ArgumentTypeError(f"expected tcp://HOST:PORT, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected tcp://HOST:PORT, got {original!r}")
     return text
 
 
@@ -93,8 +95,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     try:
         spec = sweep_spec.load(args.spec)
-        if args.out.exists() and not args.out.is_dir():
-            raise SpecError(f"--out {args.out} exists and is not a folder")
+        problem = unwritable(args.out)
+        if problem is not None:
+            raise SpecError(f"--out {args.out}: {problem}")
         info = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers,
                          force=args.force, cache_dir=args.cache, progress=not args.quiet,
                          plots=not args.no_plots)
@@ -150,9 +153,9 @@ def cmd_envelope(args: argparse.Namespace) -> int:
         search = env.Search(targets, mus, args.vary, args.lo, args.hi, args.tol, criterion)
         search.validate()
         out = args.out or Path("runs") / f"envelope-{'-'.join(maneuvers)}-{vary.field}"
-        if out.exists() and not out.is_dir():
-            raise SpecError(f"--out {out} exists and is not a folder")
-        out.mkdir(parents=True, exist_ok=True)
+        problem = unwritable(out)
+        if problem is not None:
+            raise SpecError(f"--out {out}: {problem}")
         with Engine(args.cache or out / "runs", scheduler=args.scheduler, workers=args.workers,
                     force=args.force, progress=not args.quiet, desc="sil envelope") as engine:
             try:

@@ -103,6 +103,20 @@ def check_bus(mode: str, interface: str | None, channel: str | None) -> None:
     bus.shutdown()
 
 
+def unwritable(folder: Path) -> str | None:
+    """Why ``folder`` cannot take a command's files (made if missing), or None."""
+    if folder.exists() and not folder.is_dir():
+        return "exists and is not a folder"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        return f"cannot write ({exc.strerror or exc})"
+    return None
+
+
 def prepare_out(out: Path, force: bool) -> None:
     """Make ``out`` ready for a run: a folder we may write, holding no earlier run's
     records (refused unless ``force``, which deletes them)."""

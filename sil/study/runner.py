@@ -37,6 +37,7 @@ from pathlib import Path
 
 from sil.batch.keys import cache_key, code_version
 from sil.rig.config import RunConfig
+from sil.rig.validate import unwritable
 from sil.scenario.maneuvers import Maneuver
 from sil.study.claims import (
     CLAIM_SPEEDS_KMH,
@@ -380,20 +381,6 @@ def add_study_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=cmd_study)
 
 
-def _unwritable(folder: Path) -> str | None:
-    """Why ``folder`` cannot take the study's files (made if missing), or None."""
-    if folder.exists() and not folder.is_dir():
-        return "exists and is not a folder"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        return f"cannot write ({exc.strerror or exc})"
-    return None
-
-
 def cmd_study(args: argparse.Namespace) -> int:
     """Handler of ``sil study``: run, report, print where; non-zero if a run failed."""
     from dbc.validate import fail
@@ -408,7 +395,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.scheduler is not None and args.mode != "lockstep":
         fail("sil study", "--scheduler applies to --mode lockstep only")
     for flag, folder in (("--out", args.out), ("--cache", args.cache)):
-        if folder is not None and (why := _unwritable(folder)):
+        if folder is not None and (why := unwritable(folder)):
             fail("sil study", f"{flag} {folder}: {why}")
     try:
         results = run_study(args.out, vehicle=args.vehicle, quick=args.quick, force=args.force,

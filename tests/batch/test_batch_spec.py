@@ -100,6 +100,28 @@ def test_missing_spec_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture
     assert "cannot read spec" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("command", [
+    ["sweep", str(EXAMPLE)],
+    ["envelope", "--maneuver", "dlc", "--from", "60", "--to", "120", "--criterion",
+     "cones_struck == 0"],
+])
+def test_unwritable_out_exits_2_with_one_line(command: list[str], tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """A folder under a file cannot be made: one line, exit 2, before anything runs."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert cli.main([*command, "--out", str(blocker / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot write" in err[0], err
+
+
+def test_bad_scheduler_is_quoted_as_typed(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        cli.main(["sweep", str(EXAMPLE), "--out", str(tmp_path), "--scheduler", "bogus"])
+    assert "got 'bogus'" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("flags", [["--workers", "0"], ["--scheduler", "nohost"]])
 def test_bad_cluster_flags_exit_2(flags: list[str], tmp_path: Path) -> None:
     with pytest.raises(SystemExit) as exc:
