@@ -187,6 +187,16 @@ def frames_sent_total(raw: records.RunRecords) -> int | None:
     return None if any(n is None for n in counts) else sum(n for n in counts if n is not None)
 
 
+def _exit_text(rc: int | None) -> str:
+    """How a process ended, as a user reads it: a signal by its name, else the exit code."""
+    if rc is not None and rc < 0:
+        try:
+            return f"killed by {signal.Signals(-rc).name}"
+        except ValueError:
+            pass
+    return f"exited with rc={rc}"
+
+
 def compose_summary(cfg: RunConfig, man: Maneuver, trace: Trace,
                     raw: records.RunRecords, bus: buscheck.BusCheck, transport_desc: str,
                     wall_s: float, out: Path) -> dict:
@@ -206,7 +216,7 @@ def compose_summary(cfg: RunConfig, man: Maneuver, trace: Trace,
         reasons.append(f"launcher: {raw.launcher_failure}")
     for name in crashed:
         if name in rcs and not (startup and startup["process"] == name):
-            reasons.append(f"{name} exited with rc={rcs[name]} (see {name}.stderr)")
+            reasons.append(f"{name} {_exit_text(rcs[name])} (see {name}.stderr)")
     step = ecu.get("ecu_step_ms", metrics.percentiles([]))
     tracking = _tracking(man, trace)
     e2e = {"ecu": ecu.get("e2e_rejects", {}), "plant": plant.get("e2e_rejects", {})}

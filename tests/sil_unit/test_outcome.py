@@ -222,3 +222,14 @@ def test_frames_lost_in_log_make_the_check_incomplete(tmp_path: Path) -> None:
     assert buscheck.check_blf(path).frames_lost_in_log is None  # counts unknown
     missing = buscheck.check_blf(tmp_path / "none.blf", frames_sent=0)
     assert missing.frames == 0 and missing.status == "ok"
+
+
+def test_a_killed_process_is_named_by_its_signal() -> None:
+    """The crash reason names the signal (rc -9 is SIGKILL), an exit code stays a code."""
+    from sil.rig.run import _exit_text
+
+    assert _exit_text(-9) == "killed by SIGKILL"
+    assert _exit_text(-15) == "killed by SIGTERM"
+    assert _exit_text(1) == "exited with rc=1"
+    assert _exit_text(-999) == "exited with rc=-999"
+    assert _exit_text(None) == "exited with rc=None"
