@@ -51,7 +51,7 @@ def check_config(cfg: RunConfig) -> Maneuver:
     if cfg.mode not in ("realtime", "lockstep"):
         raise InputError(f"--mode: expected realtime or lockstep, got {cfg.mode!r}")
     try:
-        faults.FaultPlan.parse(cfg.faults)
+        plan = faults.FaultPlan.parse(cfg.faults)
     except ValueError as exc:
         raise InputError(f"--fault: {exc}") from None
     try:
@@ -64,9 +64,14 @@ def check_config(cfg: RunConfig) -> Maneuver:
         raise InputError(f"--calibration: {exc}") from None
 
     try:
-        return build_maneuver(cfg)
+        man = build_maneuver(cfg)
     except ValueError as exc:
         raise InputError(f"{cfg.maneuver} at {cfg.speed_kmh:g} km/h: {exc}") from None
+    for kill in plan.kills:  # a kill after the end would silently never happen
+        if kill.t_s >= man.duration_s:
+            raise InputError(f"--fault {kill.spec}: at {kill.t_s:g} s, not before the run "
+                             f"ends ({man.duration_s:g} s)")
+    return man
 
 
 def build_maneuver(cfg: RunConfig) -> Maneuver:
