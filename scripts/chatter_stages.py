@@ -67,7 +67,7 @@ def _instrument() -> None:
                           wheel_speed, last_cmd)
         _rec("tq_24", tq)
         _rec("st_24", st)
-        _rec("s_o", self._est_steer if self._est_steer is not None else steer_meas)
+        _rec("s_o", self._est[1].copy() if self._flags[0] else steer_meas)
         return tq, st
 
     controller.Controller.step = logged_step
