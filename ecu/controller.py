@@ -21,7 +21,7 @@ from ecu.actuation import Actuation
 from ecu.allocation import Allocator, effectiveness_matrix
 from ecu.allocation.constraints import ConstraintInputs
 from ecu.calibration import Calibration
-from ecu.estimation import SignalConditioner
+from ecu.estimation import SignalConditioner, WheelSpeedObserver
 from ecu.loads import estimate_loads, static_loads
 from ecu.motion import MotionController, resistance_n
 from ecu.numeric import all_finite
@@ -281,6 +281,7 @@ class Controller:
         self._conditioner = SignalConditioner(cal)
         self._slow = _SlowSignals(slow_sensor_fields())
         self._load_filter = _LowPass(cal.load_filter_s, cal.period_s)
+        self._wheel_obs = WheelSpeedObserver(cal.alloc_afv_wheel_speed_tau_s, cal.period_s)
         self._ci = ConstraintInputs(period_s=cal.period_s)
         self._bump = np.asarray(cal.bump_steer_rad_per_m, dtype=float)
         self._iw_over_r = cal.wheel_inertia_kgm2 / cal.wheel_radius_m
@@ -301,10 +302,23 @@ class Controller:
         self._conditioner.reset()
         self._slow.reset()
         self._load_filter.reset()
+        self._wheel_obs.reset()
         self._f_prev = np.zeros(8)
         self._achieved: tuple[float, float, float] | None = None
         self._last_demand: tuple[float, float, float] | None = None
         self._last_cmd = Commands()
+
+    def _afv_wheel_speed(self, encoder: np.ndarray, torque: np.ndarray) -> np.ndarray:
+        """The wheel speed the AFV's slip window starts from: the encoder (observer time
+        constant 0) or the wheel-dynamics observer's estimate, with the wheel's angular
+        acceleration (T - r Fx_hat) / I_w from the measured torque and this period's
+        tire-force estimate."""
+        obs = self._wheel_obs
+        if obs.gain >= 1.0:
+            return encoder
+        cal = self.cal
+        rate = (torque - cal.wheel_radius_m * self._fx_now) / cal.wheel_inertia_kgm2
+        return np.array(obs(encoder.tolist(), rate.tolist()))
 
     def step(self, sensors: Sensors, reference: Reference) -> ControllerOutput:
         """One control period: sanitise, estimate loads, demand, allocate, actuate, limit."""
@@ -349,7 +363,7 @@ class Controller:
         ci = self._ci
         ci.torque_nm = s.torque_nm
         ci.steer_rad = self._steer_window
-        ci.wheel_speed_rad_s = s.wheel_speed_rad_s
+        ci.wheel_speed_rad_s = self._afv_wheel_speed(s.wheel_speed_rad_s, s.torque_nm)
         ci.vx_mps, ci.vy_mps, ci.yaw_rate_rad_s = s.vx_mps, s.vy_mps, s.yaw_rate_rad_s
         ci.fx_prev_n = self._fx_now
         ci.fz_hat = fz_hat

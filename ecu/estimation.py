@@ -174,3 +174,42 @@ class SignalConditioner:
         d.update(s.__dict__)
         d.update(changes)
         return out
+
+
+class WheelSpeedObserver:
+    """Per-wheel speed estimate for the AFV's slip window: the wheel dynamics (eq. 4)
+    propagated and pulled toward the encoder, a complementary filter like the ones above,
+
+        omega_pred = omega_{k-1} + Ts (wdot_{k-1} + wdot_k) / 2,
+        wdot       = (T - r Fx_hat) / I_w     (measured torque, the tire-force estimate),
+        omega_k    = omega_pred + (1 - a) (omega_enc_k - omega_pred),  a = exp(-Ts / T_obs).
+
+    A wheel speed whose changes the model explains passes without delay; the encoder's
+    tooth-period quantisation and pitch error are low-passed (gain (1 - a) / (1 + a) at the
+    Nyquist frequency); a slip change the model does not explain reaches the estimate with
+    the first-order time constant T_obs. T_obs = 0 is the encoder as it is.
+    """
+
+    def __init__(self, tau_s: float, period_s: float) -> None:
+        self.gain = 1.0 - smoothing_factor(tau_s, period_s)
+        self.period_s = period_s
+        self.reset()
+
+    def reset(self) -> None:
+        self.omega: list[float] | None = None
+        self.rate = [0.0, 0.0, 0.0, 0.0]
+
+    def __call__(self, encoder_rad_s: list[float], rate_rad_s2: list[float]) -> list[float]:
+        """The estimate (4 wheels) from this period's encoder speeds and wheel accelerations."""
+        prev = self.omega
+        if prev is None or self.gain >= 1.0:
+            out = list(encoder_rad_s)
+        else:
+            h, g = 0.5 * self.period_s, self.gain
+            out = []
+            for w in range(4):
+                pred = prev[w] + h * (self.rate[w] + rate_rad_s2[w])
+                out.append(pred + g * (encoder_rad_s[w] - pred))
+        self.omega = out
+        self.rate = list(rate_rad_s2)
+        return out

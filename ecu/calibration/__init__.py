@@ -106,6 +106,10 @@ class Calibration:
     alloc_afv_kappa_max: float = 1.0
     alloc_afv_v_min_mps: float = 1.0
     alloc_afv_inflate: float = 0.002
+    # s, time constant with which the AFV slip window's wheel-speed estimate follows the
+    # encoder beyond what the wheel dynamics explain (ecu.estimation.WheelSpeedObserver;
+    # 0: the encoder as it is)
+    alloc_afv_wheel_speed_tau_s: float = 0.0
     # control core extensions (ecu-control), appended with defaults
     heading_kp: float = 1.0  # 1/s, heading term added to the yaw-rate reference of eq. (15)
     # s, residual lag the eq. (24) compensation leaves the steering / torque actuators

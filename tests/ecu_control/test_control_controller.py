@@ -135,3 +135,29 @@ def test_options_validated_and_frozen() -> None:
             Options(**bad)
     with pytest.raises(dataclasses.FrozenInstanceError):
         o.load = "st"  # type: ignore[misc]
+
+
+def test_afv_slip_window_reads_the_wheel_speed_observer() -> None:
+    """Oracle: ecu.estimation.WheelSpeedObserver fed the same encoder speeds and the
+    wheel accelerations (T - r Fx_hat) / I_w; with time constant 0 the window reads the
+    encoder itself."""
+    from dataclasses import replace
+
+    from ecu.estimation import WheelSpeedObserver
+
+    rng = np.random.default_rng(5)
+    for tau in (0.0, 0.015):
+        cal = replace(CAL, alloc_afv_wheel_speed_tau_s=tau)
+        ctl = Controller(cal, Options())
+        ref = WheelSpeedObserver(tau, cal.period_s)
+        for _ in range(30):
+            s = _cruise()
+            s.wheel_speed_rad_s = s.wheel_speed_rad_s + rng.normal(0.0, 0.05, 4)
+            s.torque_nm = rng.normal(0.0, 50.0, 4)
+            ctl.step(s, REF)
+            rate = (ctl._ci.torque_nm - cal.wheel_radius_m * ctl._fx_now) / cal.wheel_inertia_kgm2
+            want = ref(s.wheel_speed_rad_s.tolist(), rate.tolist())
+            got = np.asarray(ctl._ci.wheel_speed_rad_s)
+            assert np.allclose(got, want, atol=1e-12)
+            if tau == 0.0:
+                assert np.array_equal(got, s.wheel_speed_rad_s)

@@ -21,6 +21,7 @@ from ecu.estimation import (
     HighPass,
     LowPass,
     SignalConditioner,
+    WheelSpeedObserver,
     lowpass_delay_s,
     smoothing_factor,
 )
@@ -180,3 +181,53 @@ def test_conditioner_reduces_ins_jitter_of_realistic_sensors() -> None:
     off_raw = np.abs(np.mean(raw_a - truth_a, axis=0))
     off_filt = np.abs(np.mean(filt_a - truth_a, axis=0))
     assert np.all(off_filt <= off_raw + leak), (off_filt, off_raw)
+
+
+def test_wheel_speed_observer_zero_time_constant_is_the_encoder() -> None:
+    """T_obs = 0: the estimate is the encoder speed, bit for bit (the shipped default)."""
+    obs = WheelSpeedObserver(0.0, TS)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        enc = rng.normal(60.0, 1.0, 4).tolist()
+        assert obs(enc, rng.normal(0.0, 50.0, 4).tolist()) == enc
+
+
+def test_wheel_speed_observer_passes_the_wheel_dynamics_without_delay() -> None:
+    """Oracle: eq. (4), I_w omega_dot = T - r Fx, with T and Fx linear in time, integrates
+    exactly by the trapezoid rule; an encoder that reads that wheel noise-free leaves the
+    innovation at zero, so the estimate equals it (no lag) whatever the gain."""
+    iw, r = 1.2, 0.31
+    obs = WheelSpeedObserver(0.03, TS)
+    omega0 = np.array([60.0, 61.0, 59.0, 62.0])
+    t_slope = np.array([2000.0, -1500.0, 800.0, 0.0])  # N m/s
+    fx_slope = np.array([3000.0, -2000.0, 1000.0, -500.0])  # N/s
+
+    def wdot(t: float) -> np.ndarray:
+        return (t_slope * t - r * fx_slope * t) / iw
+
+    def omega(t: float) -> np.ndarray:
+        return omega0 + 0.5 * (t_slope - r * fx_slope) / iw * t * t
+
+    for k in range(50):
+        t = k * TS
+        est = obs(omega(t).tolist(), wdot(t).tolist())
+        assert est == pytest.approx(omega(t).tolist(), abs=1e-9)
+
+
+def test_wheel_speed_observer_noise_and_unexplained_step() -> None:
+    """Oracles: white encoder noise reaches the estimate with variance ratio (1 - a)/(1 + a);
+    a step the model does not explain decays as a^k (first order, time constant T_obs)."""
+    tau = 0.015
+    a = smoothing_factor(tau, TS)
+    obs = WheelSpeedObserver(tau, TS)
+    rng = np.random.default_rng(7)
+    n, sigma = 40000, 0.05
+    est = np.array([obs((60.0 + rng.normal(0.0, sigma, 4)).tolist(), [0.0] * 4)
+                    for _ in range(n)])[200:]
+    ratio = est.var(axis=0) / sigma**2
+    assert ratio == pytest.approx([(1.0 - a) / (1.0 + a)] * 4, rel=0.05)
+    obs.reset()
+    obs([60.0] * 4, [0.0] * 4)
+    for k in range(1, 20):
+        est_k = obs([61.0] * 4, [0.0] * 4)
+        assert est_k == pytest.approx([61.0 - a**k] * 4, abs=1e-12)
