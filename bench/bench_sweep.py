@@ -50,6 +50,21 @@ def _cpu_s() -> float:
     return t.user + t.system
 
 
+def _tree_cpu_s() -> float:
+    """CPU time of this process and its live children (a worker and its run process)."""
+    import psutil
+
+    me = psutil.Process()
+    total = 0.0
+    for proc in [me, *me.children(recursive=True)]:
+        try:
+            t = proc.cpu_times()
+        except psutil.Error:
+            continue
+        total += t.user + t.system
+    return total
+
+
 def _run_into_tmp(cfg) -> float:
     """One lockstep run into a fresh temporary folder; its thread CPU time [s]."""
     from sil.batch.engine import lockstep_runner
@@ -70,12 +85,40 @@ def timed_runner(cfg, out: Path) -> dict:
     return summary
 
 
-def _warm_worker() -> float:
-    """On a worker: one short lockstep run (imports, numba cache); its CPU time after."""
+def _warm_run() -> None:
     from sil.batch.params import point_config
 
     _run_into_tmp(point_config({"maneuver": "step-yaw"}))
-    return _cpu_s()
+
+
+def _warm_worker() -> float:
+    """On a worker: one short lockstep run where its runs go (imports, numba cache);
+    the CPU time of the worker and its run process after."""
+    import importlib
+
+    from sil.batch.worker_setup import in_run_process
+
+    # by module name: a function of __main__ would reach the run process as a copy
+    in_run_process(importlib.import_module(Path(__file__).stem)._warm_run)
+    return _tree_cpu_s()
+
+
+#: Engine variants to compare (``--variants``): Engine keyword arguments and a function
+#: run on every worker before timing.
+VARIANTS = {
+    "process": ({"run_process": True}, None),
+    "thread": ({"run_process": False}, None),
+    "thread+switch50ms": ({"run_process": False}, "switch"),
+    "thread+slow-ticks": ({"run_process": False, "worker_config": {
+        "distributed.admin.tick.interval": "2s",
+        "distributed.admin.system-monitor.interval": "10s",
+        "distributed.worker.memory.monitor-interval": "10s"}}, None),
+}
+
+
+def _switch_interval() -> float:
+    sys.setswitchinterval(0.05)
+    return sys.getswitchinterval()
 
 
 def seq_phase(cfgs) -> dict:
@@ -93,22 +136,26 @@ def plain_phase(cfgs, workers: int) -> dict:
     return {"wall": wall, "cpu": sum(thread_cpu), "run_cpu": sum(thread_cpu)}
 
 
-def engine_phase(cfgs, cache: Path, workers: int, warm: bool) -> dict:
+def engine_phase(cfgs, cache: Path, workers: int, warm: bool,
+                 variant: str = "process") -> dict:
     from sil.batch.engine import Engine
 
+    kwargs, prep = VARIANTS[variant]
     t0 = time.perf_counter()
     # the worker processes are spawned with this script's folder on their path
     with Engine(cache, workers=workers, progress=False,
-                runner=f"{Path(__file__).stem}:timed_runner") as eng:
+                runner=f"{Path(__file__).stem}:timed_runner", **kwargs) as eng:
         eng._ensure_client(workers)
-        cpu0 = eng.client.run(_warm_worker) if warm else eng.client.run(_cpu_s)
+        if prep == "switch":
+            eng.client.run(_switch_interval)
+        cpu0 = eng.client.run(_warm_worker) if warm else eng.client.run(_tree_cpu_s)
         if warm:
             t0 = time.perf_counter()
         client0 = _cpu_s()
         records = eng.run(cfgs)
         wall = time.perf_counter() - t0
         client = _cpu_s() - client0
-        cpu1 = eng.client.run(_cpu_s)
+        cpu1 = eng.client.run(_tree_cpu_s)
         workers_up = eng.info()["workers"]
     worker = sum(cpu1[w] - cpu0.get(w, 0.0) for w in cpu1)
     runs = sum(r["summary"]["bench_run_thread_cpu_s"] for r in records.values()
@@ -152,6 +199,9 @@ def main() -> None:
     ap.add_argument("--maneuver", default="dlc")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--no-cold", action="store_true", help="leave out the cold phases")
+    ap.add_argument("--variants", default="process",
+                    help="comma-separated engine variants, timed warm in each repeat: "
+                         + ", ".join(VARIANTS) + " (the engine runs 'process')")
     ap.add_argument("--phase", choices=["seq", "engine"], help=argparse.SUPPRESS)
     ap.add_argument("--tmp", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -160,6 +210,10 @@ def main() -> None:
         return
     cfgs = _points(args.maneuver, args.points)
     n = len(cfgs)
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown or not variants:
+        ap.error(f"unknown variant(s) {unknown}; choose from {', '.join(VARIANTS)}")
     print(f"{n} {args.maneuver} points, {args.workers} workers, {os.cpu_count()} cores, "
           f"nice {os.nice(0)}, load average {_load()}")
     ratios: dict[str, list[float]] = {}
@@ -167,9 +221,13 @@ def main() -> None:
         _run_into_tmp(cfgs[0])  # imports and numba cache of this process
         for rep in range(args.repeats):
             phases = [("one after another, warm", lambda: seq_phase(cfgs)),
-                      ("plain processes, warm", lambda: plain_phase(cfgs, args.workers)),
-                      ("engine, warm workers", lambda: engine_phase(
-                          cfgs, Path(tempfile.mkdtemp(dir=tmp)), args.workers, True))]
+                      ("plain processes, warm", lambda: plain_phase(cfgs, args.workers))]
+            # the variants' order rotates from repeat to repeat: none always runs first
+            for v in variants[rep % len(variants):] + variants[:rep % len(variants)]:
+                phases.append((f"engine {v}, warm" if len(variants) > 1
+                               else "engine, warm workers",
+                               lambda v=v: engine_phase(cfgs, Path(tempfile.mkdtemp(dir=tmp)),
+                                                        args.workers, True, v)))
             if not args.no_cold:
                 phases += [("one after another, cold process", lambda: cold_phase(
                                 "seq", args, tmp)),
@@ -193,11 +251,17 @@ def main() -> None:
                 print(f"  {name:33s} {res['wall']:6.1f} s  {n / res['wall']:.3f} points/s  "
                       f"ratio {ratio:.2f}x  [load {load0} -> {_load()}]\n"
                       f"  {'':33s} CPU per point {res['cpu'] / n:.2f} s{split}")
-    if args.repeats > 1:
-        print("median ratios: " + ", ".join(
-            f"{name} {statistics.median(r):.2f}x" for name, r in ratios.items()
-            if not name.startswith("one after another")))
-    print(f"goal: ratio >= 1.7x on 2 cores (load average now {_load()})")
+    print(f"summary over {args.repeats} repeat(s), points/s relative to one after another "
+          "(median [min-max]):")
+    for name, r in ratios.items():
+        if not name.startswith("one after another"):
+            print(f"  {name:33s} {statistics.median(r):.2f}x [{min(r):.2f}-{max(r):.2f}]")
+    ceiling = statistics.median(ratios["plain processes, warm"])
+    engine = [k for k in ratios if k.startswith("engine") and "cold" not in k]
+    best = max(engine, key=lambda k: statistics.median(ratios[k]))
+    print(f"ENGINE VS ONE AFTER ANOTHER: {statistics.median(ratios[best]):.2f}x ({best}); "
+          f"plain-process ceiling {ceiling:.2f}x; goal >= 1.7x on 2 cores "
+          f"(load average now {_load()})")
 
 
 if __name__ == "__main__":

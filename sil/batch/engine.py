@@ -146,7 +146,16 @@ def part_dir(cache_dir: Path, key: str) -> Path:
 
 def run_point(cfg_dict: dict, runner: str, post: str | None, keep_files: bool,
               store: dict | None = None) -> dict:
-    """Worker task: one run; its summary and extra metrics back, and its files either
+    """Worker task: :func:`run_point_here` in the worker's run process when it has one
+    (see :class:`~sil.batch.worker_setup.RunProcess`), else in the task thread."""
+    from sil.batch.worker_setup import in_run_process
+
+    return in_run_process(run_point_here, cfg_dict, runner, post, keep_files, store)
+
+
+def run_point_here(cfg_dict: dict, runner: str, post: str | None, keep_files: bool,
+                   store: dict | None = None) -> dict:
+    """One run in this process; its summary and extra metrics back, and its files either
     written into the cache here or sent back.
 
     ``store`` (``{"dir", "key", "version", "probe", "token"}``) lets the worker write the
@@ -248,6 +257,11 @@ class Engine:
     metrics from the run's folder (stored in the cache with the run). ``shared_cache``:
     None lets each worker write the entries it runs when it sees ``cache_dir`` (probe
     file), False makes every worker send its run's files back to the client.
+    ``run_process``: each worker runs its points in a persistent child process with a
+    GIL of its own (:class:`~sil.batch.worker_setup.RunProcess`; a worker that cannot
+    have children runs them in its task thread); False runs them in the task thread.
+    ``worker_config``: Dask settings for the LocalCluster's workers over
+    :data:`WORKER_CONFIG`.
     """
 
     def __init__(self, cache_dir: Path, *, scheduler: str | None = None,
@@ -255,7 +269,8 @@ class Engine:
                  runner: str = DEFAULT_RUNNER, post: str | None = None,
                  keep_files: bool = True, retries: int = 2, progress: bool = True,
                  desc: str = "runs", version: str | None = None,
-                 connect_timeout_s: float = 30.0, shared_cache: bool | None = None) -> None:
+                 connect_timeout_s: float = 30.0, shared_cache: bool | None = None,
+                 run_process: bool = True, worker_config: dict | None = None) -> None:
         if workers is not None and workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.cache_dir = Path(cache_dir)
@@ -272,6 +287,8 @@ class Engine:
         self.version = version or code_version()
         self.connect_timeout_s = connect_timeout_s
         self.shared_cache = shared_cache
+        self.run_process = run_process
+        self.worker_config = dict(worker_config or {})
         self._probe: Path | None = None
         self._token = uuid.uuid4().hex
         self.client = None
@@ -325,8 +342,11 @@ class Engine:
             n = max(1, min(n, expected)) if expected else n
             from sil.batch.worker_setup import LocalWorkerSetup, ignoring_interrupts
 
+            config = dict(WORKER_CONFIG, **self.worker_config)
+            if self.run_process and self.processes:
+                config["distributed.worker.daemon"] = False  # may start the run process
             # worker processes inherit the ignored SIGINT (Ctrl-C is the client's)
-            with dask.config.set(WORKER_CONFIG), ignoring_interrupts():
+            with dask.config.set(config), ignoring_interrupts():
                 # in processes: TCP on loopback only; in threads: in-process comms
                 where = {"host": "127.0.0.1"} if self.processes else {}
                 self.cluster = LocalCluster(
@@ -334,13 +354,19 @@ class Engine:
                     dashboard_address=":0", silence_logs=logging.ERROR, **where)
             self.client = Client(self.cluster)
             if self.processes:
-                modules = {ref.partition(":")[0] for ref in (self.runner, self.post) if ref}
-                self.client.register_plugin(LocalWorkerSetup(sorted(modules)))
+                self.client.register_plugin(LocalWorkerSetup(self._modules()))
+        if self.run_process and (self.scheduler or self.processes):
+            from sil.batch.worker_setup import RunProcess
+
+            self.client.register_plugin(RunProcess(self._modules()))
         self._check_worker_code()
         if self.shared_cache is not False:
             self._probe = self.cache_dir / f".probe-{self._token[:12]}"
             self._probe.write_text(self._token)
         self._ac = as_completed()
+
+    def _modules(self) -> list[str]:
+        return sorted({ref.partition(":")[0] for ref in (self.runner, self.post) if ref})
 
     def _check_worker_code(self) -> None:
         versions = self.client.run(process_code_version)

@@ -66,3 +66,132 @@ def ignoring_interrupts() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGINT, old)
+
+
+# -- the run process: a worker's runs in a child process with a GIL of its own ----------
+
+#: How often the run process checks that its worker is still there [s].
+WATCH_PARENT_S = 0.5
+
+
+def _run_process_init(modules: tuple[str, ...]) -> None:
+    """In the run process: exit when the worker is gone, leave Ctrl-C to the client,
+    import the run code once."""
+    import os
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def watch() -> None:  # a worker killed outright leaves no run process behind
+        import time
+
+        while os.getppid() == parent:
+            time.sleep(WATCH_PARENT_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="sil-watch-worker", daemon=True).start()
+    for module in modules:
+        importlib.import_module(module)
+
+
+def _warm() -> int:
+    import os
+
+    return os.getpid()
+
+
+class RunProcess(WorkerPlugin):
+    """Each worker runs its points in one persistent child process (spawned once, run
+    code imported, numba kernels loaded at its first run) while the worker's task
+    thread waits on it without the GIL: Dask's event loop (heartbeats, comms, monitors)
+    then never takes the GIL from a run, nor stalls one when the OS deschedules it.
+
+    The child exits within :data:`WATCH_PARENT_S` when its worker dies, is shut down
+    with the worker otherwise, and ignores SIGINT. Where the worker cannot have
+    children (a daemonic worker process, e.g. ``dask worker`` with its nanny and Dask's
+    default ``distributed.worker.daemon: True``) the worker runs points in its task thread
+    as before and logs why once.
+    """
+
+    name = "sil-run-process"
+
+    def __init__(self, modules: Iterable[str]) -> None:
+        self.modules = tuple(modules)
+
+    async def setup(self, worker: object) -> None:
+        global _RUN_PROCESS
+        import asyncio
+
+        stop_run_process()
+        try:
+            pool, ready = _spawn_run_process(self.modules)
+            await asyncio.wait_for(asyncio.wrap_future(ready), timeout=300)
+        except Exception as exc:  # no child possible here: runs stay in the task thread
+            logging.getLogger("distributed.worker").warning(
+                "sil: runs stay in the worker's task thread (no run process: %r)", exc)
+            return
+        _RUN_PROCESS = pool
+
+    def teardown(self, worker: object) -> None:
+        stop_run_process()
+
+
+def _spawn_run_process(modules: tuple[str, ...]):
+    """A one-process pool (its process started now) and the future of its first call."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_run_process_init, initargs=(modules,))
+    _RUN_MODULES[:] = modules
+    return pool, pool.submit(_warm)
+
+
+def _start_run_process(modules: tuple[str, ...]):
+    pool, ready = _spawn_run_process(modules)
+    try:
+        ready.result(timeout=300)
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    return pool
+
+
+def stop_run_process() -> None:
+    """Shut this worker's run process down (waits for it to exit)."""
+    global _RUN_PROCESS
+    pool, _RUN_PROCESS = _RUN_PROCESS, None
+    if pool is not None:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def in_run_process(fn, *args: object) -> object:
+    """``fn(*args)`` in this worker's run process, or here when it has none. A run process
+    that died (the run killed it) is replaced and the call raises, so Dask retries the task."""
+    global _RUN_PROCESS
+    from concurrent.futures.process import BrokenProcessPool
+
+    pool = _RUN_PROCESS
+    if pool is None:
+        return fn(*args)
+    try:
+        return pool.submit(fn, *args).result()
+    except BrokenProcessPool:
+        pool.shutdown(wait=False, cancel_futures=True)
+        try:
+            _RUN_PROCESS = _start_run_process(tuple(_RUN_MODULES))
+        except Exception:
+            _RUN_PROCESS = None
+        raise
+
+
+def run_process_pid() -> int | None:
+    """The pid of this worker's run process (None: runs in the task thread)."""
+    pool = _RUN_PROCESS
+    if pool is None:
+        return None
+    return pool.submit(_warm).result()
+
+
+_RUN_PROCESS = None
+_RUN_MODULES: list[str] = []
