@@ -342,9 +342,10 @@ class Engine:
             n = max(1, min(n, expected)) if expected else n
             from sil.batch.worker_setup import LocalWorkerSetup, ignoring_interrupts
 
-            config = dict(WORKER_CONFIG, **self.worker_config)
+            config = dict(WORKER_CONFIG)
             if self.run_process and self.processes:
                 config["distributed.worker.daemon"] = False  # may start the run process
+            config.update(self.worker_config)
             # worker processes inherit the ignored SIGINT (Ctrl-C is the client's)
             with dask.config.set(config), ignoring_interrupts():
                 # in processes: TCP on loopback only; in threads: in-process comms

@@ -158,11 +158,21 @@ def _start_run_process(modules: tuple[str, ...]):
 
 
 def stop_run_process() -> None:
-    """Shut this worker's run process down (waits for it to exit)."""
+    """End this worker's run process now, a run in it included (the worker is closing:
+    its task was cancelled or is rescheduled elsewhere)."""
     global _RUN_PROCESS
     pool, _RUN_PROCESS = _RUN_PROCESS, None
-    if pool is not None:
-        pool.shutdown(wait=True, cancel_futures=True)
+    if pool is None:
+        return
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
+        proc.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        proc.join(5.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(5.0)
 
 
 def in_run_process(fn, *args: object) -> object:

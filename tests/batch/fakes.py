@@ -62,3 +62,25 @@ def slow_runner(cfg: RunConfig, out: Path) -> dict:
                         out / f"busy{n}")
         n += 1
     return threshold_runner(cfg, out)
+
+
+def pids_runner(cfg: RunConfig, out: Path) -> dict:
+    """The synthetic summary plus the pid of the process that ran it and of its parent."""
+    summary = threshold_runner(cfg, out)
+    summary["run_pid"], summary["run_ppid"] = os.getpid(), os.getppid()
+    return summary
+
+
+def kills_worker_once_runner(cfg: RunConfig, out: Path) -> dict:
+    """Kills the worker that runs it (its parent, when in a run process) outright the
+    first time; marker file in SIL_TEST_MARKER_DIR, with the pid of the run's process."""
+    import signal
+
+    marker = Path(os.environ["SIL_TEST_MARKER_DIR"]) / f"killed-{cfg.speed_kmh:g}"
+    if not marker.exists():
+        marker.write_text(f"{os.getpid()} {os.getppid()}")
+        os.kill(os.getppid(), signal.SIGKILL)
+        import time
+
+        time.sleep(60)  # the run process ends with its worker, well before this
+    return pids_runner(cfg, out)

@@ -96,6 +96,21 @@ def _spec_file(tmp_path: Path, speeds: list[float]) -> Path:
     return path
 
 
+def _group_pids(pgid: int) -> dict[int, int | None]:
+    """Live (not zombie) processes of process group ``pgid``: pid -> its grandparent's."""
+    import psutil
+
+    pids: dict[int, int | None] = {}
+    for p in psutil.process_iter(["status"]):
+        try:
+            if os.getpgid(p.pid) == pgid and p.info["status"] != psutil.STATUS_ZOMBIE:
+                parent = p.parent()
+                pids[p.pid] = parent.ppid() if parent is not None else None
+        except (ProcessLookupError, PermissionError, psutil.Error):
+            pass
+    return pids
+
+
 @pytest.mark.timeout(120)
 def test_ctrl_c_ends_a_sweep_with_130_and_one_line(tmp_path: Path) -> None:
     """SIGINT to the process group of `sil sweep` (workers included), as Ctrl-C does."""
@@ -121,12 +136,17 @@ def test_ctrl_c_ends_a_sweep_with_130_and_one_line(tmp_path: Path) -> None:
                 break
             time.sleep(0.2)
         time.sleep(1.0)
+        group = _group_pids(proc.pid)  # the client, nannies, workers, run processes
         os.killpg(proc.pid, signal.SIGINT)
         _, stderr = proc.communicate(timeout=60)
+        left = _group_pids(proc.pid)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130, stderr
+    # among them the run processes: children of the workers, the client's children
+    assert len([p for p, grand in group.items() if grand == proc.pid]) >= 2, group
+    assert not left, f"processes outlived the sweep: {left}"
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
     lines = [ln for ln in stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("sil sweep: interrupted after"), lines
