@@ -123,9 +123,26 @@ def _stop(proc: subprocess.Popen) -> None:
             proc.wait(timeout=5)
 
 
+def _run_processes(pid: int) -> list[int]:
+    """The run processes under process ``pid`` (spawned children of its children)."""
+    import psutil
+
+    found = []
+    for child in psutil.Process(pid).children():
+        for grand in child.children():
+            cmd = " ".join(grand.cmdline())
+            if "spawn_main" in cmd and "resource_tracker" not in cmd:
+                found.append(grand.pid)
+    return found
+
+
 @pytest.mark.timeout(300)
-def test_real_scheduler_and_workers_give_the_same_table(local_sweep, tmp_path: Path) -> None:
-    """`dask scheduler` and `dask worker --nworkers 2 --nthreads 1` as separate processes."""
+@pytest.mark.parametrize("daemon", [True, False], ids=["daemonic-fallback", "run-process"])
+def test_real_scheduler_and_workers_give_the_same_table(local_sweep, tmp_path: Path,
+                                                        daemon: bool) -> None:
+    """`dask scheduler` and `dask worker --nworkers 2 --nthreads 1` as separate processes:
+    with Dask's default daemonic workers the runs stay in the workers' task threads, with
+    ``DASK_DISTRIBUTED__WORKER__DAEMON=False`` each worker has its run process."""
     out_local, _ = local_sweep
     dask_cli = str(Path(sys.executable).parent / "dask")
     port = _free_port()
@@ -141,12 +158,14 @@ def test_real_scheduler_and_workers_give_the_same_table(local_sweep, tmp_path: P
         procs.append(subprocess.Popen(
             [dask_cli, "worker", address, "--nworkers", "2", "--nthreads", "1",
              "--no-dashboard", "--host", "127.0.0.1"], stdout=subprocess.DEVNULL,
-            stderr=(logs / "worker.log").open("w"), cwd=tmp_path))
+            stderr=(logs / "worker.log").open("w"), cwd=tmp_path,
+            env=dict(os.environ, DASK_DISTRIBUTED__WORKER__DAEMON=str(daemon))))
         out = tmp_path / "sweep-cluster"
         info = run_sweep(spec.parse(SPEC), out, scheduler=address, workers=2, progress=False,
                          plots=False)
         assert info["cluster"]["scheduler"] == address and not info["cluster"]["local_cluster"]
         assert info["cluster"]["workers"] == 2 and info["executed"] == 4
+        assert len(_run_processes(procs[1].pid)) == (0 if daemon else 2)
         remote = table.read(out / "points.parquet")
         local = table.read(out_local / "points.parquet")
         assert [_comparable(r) for r in remote] == [_comparable(r) for r in local]
