@@ -199,9 +199,10 @@ def main() -> None:
     ap.add_argument("--maneuver", default="dlc")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--no-cold", action="store_true", help="leave out the cold phases")
-    ap.add_argument("--variants", default="process",
+    ap.add_argument("--variants", default="process,thread",
                     help="comma-separated engine variants, timed warm in each repeat: "
-                         + ", ".join(VARIANTS) + " (the engine runs 'process')")
+                         + ", ".join(VARIANTS) + " (the engine runs 'process', the "
+                         "default of sil sweep)")
     ap.add_argument("--phase", choices=["seq", "engine"], help=argparse.SUPPRESS)
     ap.add_argument("--tmp", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -258,8 +259,9 @@ def main() -> None:
             print(f"  {name:33s} {statistics.median(r):.2f}x [{min(r):.2f}-{max(r):.2f}]")
     ceiling = statistics.median(ratios["plain processes, warm"])
     engine = [k for k in ratios if k.startswith("engine") and "cold" not in k]
-    best = max(engine, key=lambda k: statistics.median(ratios[k]))
-    print(f"ENGINE VS ONE AFTER ANOTHER: {statistics.median(ratios[best]):.2f}x ({best}); "
+    shipped = next((k for k in engine if "process" in k or len(engine) == 1), engine[0])
+    print(f"ENGINE VS ONE AFTER ANOTHER: {statistics.median(ratios[shipped]):.2f}x "
+          f"({shipped}); "
           f"plain-process ceiling {ceiling:.2f}x; goal >= 1.7x on 2 cores "
           f"(load average now {_load()})")
 

@@ -11,7 +11,12 @@ One way to run many runs, for the study, sweeps and envelope searches::
             ...
 
 Workers are processes with one thread each (numba kernels and piqp are not made for
-threads sharing a process). Where a worker sees the client's cache folder (same machine,
+threads sharing a process), and each runs its points in one persistent child process of
+its own, the run process (:class:`~sil.batch.worker_setup.RunProcess`): the run then has
+a GIL of its own, and Dask's event loop in the worker (heartbeats, comms, monitors)
+neither takes it from the run nor stalls the run when the OS deschedules the loop while
+holding it. A worker that cannot have children (daemonic) runs points in its task thread.
+Where a worker sees the client's cache folder (same machine,
 or a shared file system at the same path: checked with a probe file the client writes
 when the cluster starts, see :func:`sees_probe`), it runs the point straight into a
 temporary folder inside the cache and renames it into ``cache_dir/<key>/`` itself, and
@@ -355,7 +360,9 @@ class Engine:
                     dashboard_address=":0", silence_logs=logging.ERROR, **where)
             self.client = Client(self.cluster)
             if self.processes:
-                self.client.register_plugin(LocalWorkerSetup(self._modules()))
+                # with a run process the worker itself need not import the run code
+                self.client.register_plugin(LocalWorkerSetup(
+                    [] if self.run_process else self._modules()))
         if self.run_process and (self.scheduler or self.processes):
             from sil.batch.worker_setup import RunProcess
 
