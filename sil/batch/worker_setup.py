@@ -14,9 +14,13 @@ import importlib
 import logging
 import signal
 import threading
-from collections.abc import Iterable, Iterator
+import traceback
+from collections.abc import Callable, Iterable, Iterator
+from typing import TypeVar
 
 from distributed.diagnostics.plugin import WorkerPlugin
+
+T = TypeVar("T")
 
 #: What a worker logs (with a traceback) when the scheduler closes the connection of a
 #: heartbeat in flight: at the end of a sweep, when the cluster shuts down, nothing is wrong.
@@ -100,6 +104,64 @@ def _warm() -> int:
     return os.getpid()
 
 
+class RunProcessDiedError(RuntimeError):
+    """The run process died during a call (a run killed it)."""
+
+
+def _run_process_main(conn, modules: tuple[str, ...]) -> None:
+    """The run process: calls from its worker, one at a time, until the pipe closes."""
+    _run_process_init(modules)
+    while True:
+        try:
+            fn, args = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            reply = (True, fn(*args))
+        except BaseException as exc:  # back to the worker's task, as the task's error
+            reply = (False, exc)
+        try:
+            conn.send(reply)
+        except Exception:  # an unpicklable result or exception
+            conn.send((False, RuntimeError(traceback.format_exc())))
+
+
+class _RunChild:
+    """A spawned child process and the pipe to it (no semaphores: nothing for the
+    resource tracker to warn about when a worker is killed)."""
+
+    def __init__(self, modules: tuple[str, ...]) -> None:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        self.conn, child_conn = ctx.Pipe()
+        self.proc = ctx.Process(target=_run_process_main, args=(child_conn, modules),
+                                name="sil-run-process")
+        self.proc.start()
+        child_conn.close()
+        self.lock = threading.Lock()
+
+    def call(self, fn: Callable[..., T], *args: object) -> T:
+        with self.lock:
+            try:
+                self.conn.send((fn, args))
+                ok, value = self.conn.recv()
+            except (EOFError, OSError, BrokenPipeError) as exc:
+                raise RunProcessDiedError(
+                    f"the run process ended (exit code {self.proc.exitcode})") from exc
+        if not ok:
+            raise value
+        return value
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        self.proc.join(5.0)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join(5.0)
+        self.conn.close()
+
+
 class RunProcess(WorkerPlugin):
     """Each worker runs its points in one persistent child process (spawned once, run
     code imported, numba kernels loaded at its first run) while the worker's task
@@ -124,84 +186,68 @@ class RunProcess(WorkerPlugin):
 
         stop_run_process()
         try:
-            pool, ready = _spawn_run_process(self.modules)
-            await asyncio.wait_for(asyncio.wrap_future(ready), timeout=300)
+            child = await asyncio.to_thread(_start_run_process, self.modules)
         except Exception as exc:  # no child possible here: runs stay in the task thread
             logging.getLogger("distributed.worker").warning(
                 "sil: runs stay in the worker's task thread (no run process: %r)", exc)
             return
-        _RUN_PROCESS = pool
+        _RUN_PROCESS = child
 
     def teardown(self, worker: object) -> None:
+        _CLOSING.set()
         stop_run_process()
 
 
-def _spawn_run_process(modules: tuple[str, ...]):
-    """A one-process pool (its process started now) and the future of its first call."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_run_process_init, initargs=(modules,))
+def _start_run_process(modules: tuple[str, ...]) -> _RunChild:
     _RUN_MODULES[:] = modules
-    return pool, pool.submit(_warm)
-
-
-def _start_run_process(modules: tuple[str, ...]):
-    pool, ready = _spawn_run_process(modules)
+    child = _RunChild(modules)
     try:
-        ready.result(timeout=300)
+        child.call(_warm)
     except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
+        child.stop()
         raise
-    return pool
+    return child
 
 
 def stop_run_process() -> None:
     """End this worker's run process now, a run in it included (the worker is closing:
     its task was cancelled or is rescheduled elsewhere)."""
     global _RUN_PROCESS
-    pool, _RUN_PROCESS = _RUN_PROCESS, None
-    if pool is None:
-        return
-    procs = list((getattr(pool, "_processes", None) or {}).values())
-    for proc in procs:
-        proc.terminate()
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in procs:
-        proc.join(5.0)
-        if proc.is_alive():
-            proc.kill()
-            proc.join(5.0)
+    child, _RUN_PROCESS = _RUN_PROCESS, None
+    if child is not None:
+        child.stop()
 
 
-def in_run_process(fn, *args: object) -> object:
+def in_run_process(fn: Callable[..., T], *args: object) -> T:
     """``fn(*args)`` in this worker's run process, or here when it has none. A run process
     that died (the run killed it) is replaced and the call raises, so Dask retries the task."""
     global _RUN_PROCESS
-    from concurrent.futures.process import BrokenProcessPool
-
-    pool = _RUN_PROCESS
-    if pool is None:
+    child = _RUN_PROCESS
+    if child is None:
         return fn(*args)
     try:
-        return pool.submit(fn, *args).result()
-    except BrokenProcessPool:
-        pool.shutdown(wait=False, cancel_futures=True)
-        try:
-            _RUN_PROCESS = _start_run_process(tuple(_RUN_MODULES))
-        except Exception:
-            _RUN_PROCESS = None
+        return child.call(fn, *args)
+    except RunProcessDiedError:
+        if _CLOSING.is_set():
+            # the worker is closing and ended the run: its task is cancelled or goes to
+            # another worker; report nothing (as a run in the task thread, ended with the
+            # worker process) instead of an error over a closing connection
+            threading.Event().wait()
+        if _RUN_PROCESS is child:  # not when the worker is closing (it ended the child)
+            child.stop()
+            try:
+                _RUN_PROCESS = _start_run_process(tuple(_RUN_MODULES))
+            except Exception:
+                _RUN_PROCESS = None
         raise
 
 
 def run_process_pid() -> int | None:
     """The pid of this worker's run process (None: runs in the task thread)."""
-    pool = _RUN_PROCESS
-    if pool is None:
-        return None
-    return pool.submit(_warm).result()
+    child = _RUN_PROCESS
+    return None if child is None else child.call(_warm)
 
 
-_RUN_PROCESS = None
+_RUN_PROCESS: _RunChild | None = None
 _RUN_MODULES: list[str] = []
+_CLOSING = threading.Event()

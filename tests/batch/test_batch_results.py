@@ -139,7 +139,11 @@ def test_ctrl_c_ends_a_sweep_with_130_and_one_line(tmp_path: Path) -> None:
         group = _group_pids(proc.pid)  # the client, nannies, workers, run processes
         os.killpg(proc.pid, signal.SIGINT)
         _, stderr = proc.communicate(timeout=60)
-        left = _group_pids(proc.pid)
+        # what the client did not wait for (a run process watching for its worker's end,
+        # the resource tracker) follows within a second or two
+        deadline = time.monotonic() + 5.0
+        while (left := _group_pids(proc.pid)) and time.monotonic() < deadline:
+            time.sleep(0.2)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
