@@ -48,14 +48,39 @@ def project_to_path(
     s_out = np.full(x.shape, math.nan)
     e_out = np.full(x.shape, math.nan)
     finite = np.isfinite(x) & np.isfinite(y)
-    xf, yf = x[finite], y[finite]
-    if xf.size == 0:
+    xf_all, yf_all = x[finite], y[finite]
+    if xf_all.size == 0:
         return s_out, e_out
+    # the fine search holds (points x candidates x 4 strides) values per array, and the
+    # stride grows with the path's length: points go in blocks that bound it (a 10 min
+    # circle would otherwise need tens of GB)
+    n_cand = min(_COARSE_CANDIDATES, coarse.size)
+    block = max(1, _BLOCK_ELEMENTS // (n_cand * (4 * stride + 1) + coarse.size))
+    s_fin = np.empty(xf_all.size)
+    e_fin = np.empty(xf_all.size)
+    for lo in range(0, xf_all.size, block):
+        hi = min(lo + block, xf_all.size)
+        s_fin[lo:hi], e_fin[lo:hi] = _project_block(
+            px, py, ps, coarse, stride, n_cand, xf_all[lo:hi], yf_all[lo:hi])
+    s_out[finite] = s_fin
+    e_out[finite] = e_fin
+    if along:
+        _follow_along(path, x, y, s_out, e_out)
+    return s_out, e_out
+
+
+_BLOCK_ELEMENTS = 1 << 21  # values per array of one block's fine search (16 MB of floats)
+
+
+def _project_block(px: np.ndarray, py: np.ndarray, ps: np.ndarray, coarse: np.ndarray,
+                   stride: int, n_cand: int, xf: np.ndarray, yf: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Station and signed error of finite points ``xf, yf`` (see :func:`project_to_path`)."""
+    m = px.size
     d2c = (xf[:, None] - px[coarse]) ** 2 + (yf[:, None] - py[coarse]) ** 2
     # The few nearest coarse vertices, not only the nearest: on a path that passes near
     # itself (a circle's laps, its entry) the nearest coarse vertex can lie on the wrong
     # part while the true nearest point sits between two coarse vertices of another.
-    n_cand = min(_COARSE_CANDIDATES, coarse.size)
     nearest = np.argpartition(d2c, n_cand - 1, axis=1)[:, :n_cand]
     j = coarse[nearest]  # (n, n_cand)
     offsets = np.arange(-2 * stride, 2 * stride + 1)
@@ -74,11 +99,8 @@ def project_to_path(
     tb = t[rows, k]
     cross = dx[rows, k] * qy[rows, k] - dy[rows, k] * qx[rows, k]
     dist = np.sqrt(d2[rows, k])
-    s_out[finite] = ps[best_seg] + tb * (ps[best_seg + 1] - ps[best_seg])
-    e_out[finite] = np.where(cross < 0.0, -dist, dist)
-    if along:
-        _follow_along(path, x, y, s_out, e_out)
-    return s_out, e_out
+    s = ps[best_seg] + tb * (ps[best_seg + 1] - ps[best_seg])
+    return s, np.where(cross < 0.0, -dist, dist)
 
 
 _ALONG_JUMP_M = 5.0  # a station step larger than this between two samples is a jump

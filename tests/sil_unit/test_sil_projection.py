@@ -62,3 +62,21 @@ def test_along_equals_nearest_on_a_path_that_never_meets_itself() -> None:
     along = metrics.project_to_path(ref, x, y, along=True)
     np.testing.assert_array_equal(near[0], along[0])
     np.testing.assert_array_equal(near[1], along[1])
+
+
+def test_projection_in_blocks_equals_one_block(monkeypatch) -> None:
+    """Oracle: the same projection with every point in one block (the search is per point,
+    so splitting the points into blocks that bound the memory cannot change a result)."""
+    from sil.scenario import geometry
+
+    ref = maneuvers.build("circle", duration_s=60.0).reference
+    rng = np.random.default_rng(3)
+    k = rng.integers(0, ref.x_m.size, 700)
+    x = ref.x_m[k] + rng.normal(0.0, 0.5, k.size)
+    y = ref.y_m[k] + rng.normal(0.0, 0.5, k.size)
+    x[5] = np.nan
+    whole = geometry.project_to_path(ref, x, y, along=True)
+    monkeypatch.setattr(geometry, "_BLOCK_ELEMENTS", 5000)  # blocks of a few points
+    blocked = geometry.project_to_path(ref, x, y, along=True)
+    for a, b in zip(whole, blocked, strict=True):
+        np.testing.assert_array_equal(a, b)
