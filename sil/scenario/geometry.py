@@ -43,7 +43,12 @@ def project_to_path(
     y = np.atleast_1d(np.asarray(y_m, dtype=float))
     px, py, ps = path.x_m, path.y_m, path.s_m
     m = px.size
-    stride = max(1, m // 256)
+    # about 256 coarse vertices, but never farther apart than _COARSE_SPACING_M: on a long
+    # path (a 10 min circle's laps) a wider spacing exceeds the curvature radius the search
+    # is exact for, and the first points found a lap several metres away
+    ds = (ps[-1] - ps[0]) / max(m - 1, 1)
+    cap = max(1, int(_COARSE_SPACING_M / ds)) if ds > 0 else m
+    stride = max(1, min(m // 256, cap))
     coarse = np.unique(np.append(np.arange(0, m, stride), m - 1))
     s_out = np.full(x.shape, math.nan)
     e_out = np.full(x.shape, math.nan)
@@ -69,6 +74,7 @@ def project_to_path(
     return s_out, e_out
 
 
+_COARSE_SPACING_M = 5.0  # the widest spacing of the coarse search's vertices
 _BLOCK_ELEMENTS = 1 << 21  # values per array of one block's fine search (16 MB of floats)
 
 

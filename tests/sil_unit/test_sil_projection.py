@@ -80,3 +80,16 @@ def test_projection_in_blocks_equals_one_block(monkeypatch) -> None:
     blocked = geometry.project_to_path(ref, x, y, along=True)
     for a, b in zip(whole, blocked, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_a_long_circles_first_points_find_their_own_lap() -> None:
+    """Oracle: points 0.2 m left of a 10 min circle's own entry are 0.2 m off it (with the
+    coarse vertices 40 m apart they found a later lap 8.6 m away)."""
+    ref = maneuvers.build("circle", duration_s=600.0).reference
+    k = np.arange(0, 400, 7)
+    hx, hy = np.gradient(ref.x_m)[k], np.gradient(ref.y_m)[k]
+    n = np.hypot(hx, hy)
+    x = ref.x_m[k] - 0.2 * hy / n
+    y = ref.y_m[k] + 0.2 * hx / n
+    e = metrics.lateral_error(ref, x, y, along=True)
+    np.testing.assert_allclose(e, 0.2, atol=0.01)
