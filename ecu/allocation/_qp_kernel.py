@@ -25,13 +25,15 @@ def build_qp(
     a: float, b: float, track: float, dinv: np.ndarray, relax_x: np.ndarray,
     relax_y: np.ndarray, tau_drive: float, tau_brake: float, tau_steer: float,
     brake_from_n: float,
-    q: np.ndarray, rho: float, kd_over_fs: float,
+    q: np.ndarray, rho: float, kd_over_fs: float, move_w: float, move_u0: float,
     M: np.ndarray, ms: np.ndarray, ds: np.ndarray, scale: np.ndarray, u_prev: np.ndarray,
     tau: np.ndarray, P: np.ndarray, c: np.ndarray,
 ) -> None:
     """Fill M (3, 8), ms = D^-1 M S, ds = D^-1 d, scale, u_prev, tau (8,), P (8, 8), c (8,).
 
-    ``kd_over_fs`` is k_d / (m g) for J_d and 0 for J_z (no rate term)."""
+    ``kd_over_fs`` is k_d / (m g) for J_d and 0 for J_z (no rate term); ``move_w`` and
+    ``move_u0`` are the move-suppression weight and the utilisation where it starts
+    (:func:`.objectives.move_weights`)."""
     half = 0.5 * track
     inv_v = 1.0 / max(abs(vx), V_MIN_MPS)
     for i in range(4):
@@ -59,7 +61,10 @@ def build_qp(
         u_prev[j] = fp[j] / scale[j]
     for i in range(8):
         t = kd_over_fs * tau[i] * scale[i]
-        v_i = t * t
+        w = i - i % 2
+        p = math.hypot(u_prev[w], u_prev[w + 1])
+        g = min(max((p - move_u0) / (1.0 - move_u0), 0.0), 1.0)
+        v_i = t * t + move_w * g
         acc_c = 0.0
         for r in range(3):
             acc_c += ms[r, i] * q[r] * ds[r]
@@ -84,7 +89,7 @@ def sanitise_and_build_qp(
     a: float, b: float, track: float, dinv: np.ndarray, relax_x: np.ndarray,
     relax_y: np.ndarray, tau_drive: float, tau_brake: float, tau_steer: float,
     brake_from_n: float,
-    q: np.ndarray, rho: float, kd_over_fs: float,
+    q: np.ndarray, rho: float, kd_over_fs: float, move_w: float, move_u0: float,
     d: np.ndarray, steer: np.ndarray, fz: np.ndarray, fp: np.ndarray,
     M: np.ndarray, ms: np.ndarray, ds: np.ndarray, scale: np.ndarray, u_prev: np.ndarray,
     tau: np.ndarray, P: np.ndarray, c: np.ndarray,
@@ -104,7 +109,7 @@ def sanitise_and_build_qp(
         fp[j] = _finite_or(fp_in[j], 0.0)
     vx = _finite_or(vx, 0.0)
     build_qp(d, steer, fz, mu, fp, vx, a, b, track, dinv, relax_x, relax_y, tau_drive,
-             tau_brake, tau_steer, brake_from_n, q, rho, kd_over_fs,
+             tau_brake, tau_steer, brake_from_n, q, rho, kd_over_fs, move_w, move_u0,
              M, ms, ds, scale, u_prev, tau, P, c)
 
 

@@ -14,8 +14,20 @@ J_phys = (m g)^2 J~ with
     M~ = D^-1 M S,  q = (w_fx^2, w_fy^2, w_mz^2 l^2),  rho = (k_gamma / (m g))^2,
     v_i = (k_d tau_i s_i / (m g))^2,
 
-so the minimiser is the physical one, exactly. piqp minimises 1/2 u'Pu + c'u, hence
-P = 2 (M~' Q M~ + rho I + V) and c = -2 (M~' Q d~ + V u_prev).
+so the minimiser is the physical one, exactly.
+
+Move suppression (both objectives; not in the paper): near the friction limit the demand no
+longer pins a saturated tire's force down (fx is almost free on a bound near pure lateral
+saturation, and rho is tiny), so the optimum slides along the bound from period to period.
+A wheel w whose previous allocation uses a share p_w = ||u_prev_w|| of mu Fz_hat above
+u_0 = ``move_util_start`` gets the scaled term
+
+    r_w ||u_w - u_prev_w||^2,   r_w = W_r g(p_w),   g(p) = clip((p - u_0) / (1 - u_0), 0, 1),
+
+(physically (m g)^2 r_w ||(f_w - f_prev_w) / (mu Fz_hat_w)||^2): zero in the linear range,
+so below the limit J_z and J_d are the paper's, and W_r = ``move_weight`` on a tire at its
+friction limit. With V~ = V + diag(r), piqp's 1/2 u'Pu + c'u has
+P = 2 (M~' Q M~ + rho I + V~) and c = -2 (M~' Q d~ + V~ u_prev).
 """
 
 from __future__ import annotations
@@ -26,6 +38,18 @@ from ecu.numeric import V_MIN_MPS
 
 _DIAG = np.arange(8)
 """Speed floor for relaxation time constants sigma/|vx| (a tire at rest has none)."""
+
+
+def move_weights(u_prev: np.ndarray, move_weight: float, util_start: float,
+                 out: np.ndarray | None = None) -> np.ndarray:
+    """Scaled move-suppression weights (8,), both entries of wheel w equal to
+    ``move_weight * clip((||u_prev_w|| - util_start) / (1 - util_start), 0, 1)``."""
+    r = np.zeros(8) if out is None else out
+    p = np.hypot(u_prev[0::2], u_prev[1::2])
+    g = np.clip((p - util_start) / (1.0 - util_start), 0.0, 1.0)
+    r[0::2] = move_weight * g
+    r[1::2] = r[0::2]
+    return r
 
 
 def force_time_constants(
@@ -62,7 +86,12 @@ class Objective:
     name = "jz"
 
     def __init__(self, k_gamma: float, demand_weights: np.ndarray, force_scale_n: float,
-                 moment_scale_m: float) -> None:
+                 moment_scale_m: float, move_weight: float = 0.0,
+                 move_util_start: float = 0.9) -> None:
+        if not (move_weight >= 0.0 and 0.0 <= move_util_start < 1.0):
+            raise ValueError("move_weight must be >= 0 and move_util_start in [0, 1)")
+        self.move_weight = float(move_weight)
+        self.move_util_start = float(move_util_start)
         self.k_gamma = float(k_gamma)
         self.force_scale_n = float(force_scale_n)
         self.moment_scale_m = float(moment_scale_m)
@@ -71,6 +100,7 @@ class Objective:
         self.rho = (self.k_gamma / self.force_scale_n) ** 2
         self.v = np.zeros(8)
         self._mq = np.empty((8, 3))
+        self._r = np.zeros(8)
         # v_i = (rate_gain tau_i s_i)^2: k_d / (m g) for J_d, 0 for J_z (the compiled build)
         self.rate_gain = 0.0
 
@@ -82,7 +112,8 @@ class Objective:
     def build(self, m_scaled: np.ndarray, d_scaled: np.ndarray, u_prev: np.ndarray,
               scale: np.ndarray, tau_s: np.ndarray, P: np.ndarray, c: np.ndarray) -> None:
         """Fill P (8, 8, Fortran order) and c (8,) in place for the scaled problem."""
-        v = self.rate_weights(scale, tau_s)
+        v = self.rate_weights(scale, tau_s) + move_weights(
+            u_prev, self.move_weight, self.move_util_start, out=self._r)
         mq = self._mq
         np.multiply(m_scaled.T, self.q, out=mq)
         np.matmul(mq, m_scaled, out=P)
@@ -103,8 +134,10 @@ class DynamicsObjective(Objective):
     name = "jd"
 
     def __init__(self, k_gamma: float, k_d: float, demand_weights: np.ndarray,
-                 force_scale_n: float, moment_scale_m: float) -> None:
-        super().__init__(k_gamma, demand_weights, force_scale_n, moment_scale_m)
+                 force_scale_n: float, moment_scale_m: float, move_weight: float = 0.0,
+                 move_util_start: float = 0.9) -> None:
+        super().__init__(k_gamma, demand_weights, force_scale_n, moment_scale_m,
+                         move_weight, move_util_start)
         self.k_d = float(k_d)
         self.rate_gain = self.k_d / self.force_scale_n
 

@@ -110,6 +110,11 @@ class Calibration:
     # encoder beyond what the wheel dynamics explain (ecu.estimation.WheelSpeedObserver;
     # 0: the encoder as it is)
     alloc_afv_wheel_speed_tau_s: float = 0.0
+    # move suppression of the allocation (ecu.allocation.objectives): scaled weight of
+    # ||u_w - u_prev_w||^2 on a wheel whose previous allocation uses more than
+    # alloc_move_util_start of mu Fz_hat, rising linearly to the full weight at 1 (0: off)
+    alloc_move_weight: float = 0.0
+    alloc_move_util_start: float = 0.9
     # control core extensions (ecu-control), appended with defaults
     heading_kp: float = 1.0  # 1/s, heading term added to the yaw-rate reference of eq. (15)
     # s, residual lag the eq. (24) compensation leaves the steering / torque actuators
@@ -259,9 +264,15 @@ _POSITIVE = {
 }
 
 
+_FRACTION_BELOW_ONE = {"alloc_move_util_start"}
+
+
 def _range_of(field_name: str) -> Range:
     """Admitted range of a calibration value (in the file's units): positive physical
-    sizes, signed gradients, everything else non-negative; always finite."""
+    sizes, signed gradients, fractions below one, everything else non-negative; always
+    finite."""
+    if field_name in _FRACTION_BELOW_ONE:
+        return Range(0.0, 1.0, hi_open=True)
     if field_name in _SIGNED:
         return ANY_FINITE
     return POSITIVE if field_name in _POSITIVE else NON_NEGATIVE
