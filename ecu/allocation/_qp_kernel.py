@@ -26,14 +26,15 @@ def build_qp(
     relax_y: np.ndarray, tau_drive: float, tau_brake: float, tau_steer: float,
     brake_from_n: float,
     q: np.ndarray, rho: float, kd_over_fs: float, move_w: float, move_u0: float,
+    move_k: float,
     M: np.ndarray, ms: np.ndarray, ds: np.ndarray, scale: np.ndarray, u_prev: np.ndarray,
     tau: np.ndarray, P: np.ndarray, c: np.ndarray,
 ) -> None:
     """Fill M (3, 8), ms = D^-1 M S, ds = D^-1 d, scale, u_prev, tau (8,), P (8, 8), c (8,).
 
-    ``kd_over_fs`` is k_d / (m g) for J_d and 0 for J_z (no rate term); ``move_w`` and
-    ``move_u0`` are the move-suppression weight and the utilisation where it starts
-    (:func:`.objectives.move_weights`)."""
+    ``kd_over_fs`` is k_d / (m g) for J_d and 0 for J_z (no rate term); ``move_w``,
+    ``move_u0`` and ``move_k`` are the move-suppression weight, the utilisation where it
+    starts and its radial share (:mod:`.objectives`)."""
     half = 0.5 * track
     inv_v = 1.0 / max(abs(vx), V_MIN_MPS)
     for i in range(4):
@@ -75,6 +76,22 @@ def build_qp(
                 acc += ms[r, i] * q[r] * ms[r, j]
             P[i, j] = 2.0 * acc
         P[i, i] += 2.0 * (rho + v_i)
+    off = 1.0 - move_k
+    if off > 0.0 and move_w > 0.0:
+        for w in range(0, 8, 2):
+            p = math.hypot(u_prev[w], u_prev[w + 1])
+            g = min(max((p - move_u0) / (1.0 - move_u0), 0.0), 1.0)
+            r = move_w * g
+            if r > 0.0:
+                nx = u_prev[w] / p
+                ny = u_prev[w + 1] / p
+                k2 = 2.0 * r * off
+                P[w, w] -= k2 * (nx * nx)
+                P[w, w + 1] -= k2 * (nx * ny)
+                P[w + 1, w] -= k2 * (ny * nx)
+                P[w + 1, w + 1] -= k2 * (ny * ny)
+                c[w] += k2 * u_prev[w]
+                c[w + 1] += k2 * u_prev[w + 1]
 
 
 @njit(cache=True)
@@ -90,6 +107,7 @@ def sanitise_and_build_qp(
     relax_y: np.ndarray, tau_drive: float, tau_brake: float, tau_steer: float,
     brake_from_n: float,
     q: np.ndarray, rho: float, kd_over_fs: float, move_w: float, move_u0: float,
+    move_k: float,
     d: np.ndarray, steer: np.ndarray, fz: np.ndarray, fp: np.ndarray,
     M: np.ndarray, ms: np.ndarray, ds: np.ndarray, scale: np.ndarray, u_prev: np.ndarray,
     tau: np.ndarray, P: np.ndarray, c: np.ndarray,
@@ -110,7 +128,7 @@ def sanitise_and_build_qp(
     vx = _finite_or(vx, 0.0)
     build_qp(d, steer, fz, mu, fp, vx, a, b, track, dinv, relax_x, relax_y, tau_drive,
              tau_brake, tau_steer, brake_from_n, q, rho, kd_over_fs, move_w, move_u0,
-             M, ms, ds, scale, u_prev, tau, P, c)
+             move_k, M, ms, ds, scale, u_prev, tau, P, c)
 
 
 @njit(cache=True)

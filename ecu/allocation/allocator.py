@@ -82,7 +82,8 @@ def make_objective(name: str, cal: Calibration) -> Objective:
     """Objective by option name: "jz" (eq. 19) | "jd" (eq. 22)."""
     c = cal
     weights = np.array([c.alloc_weight_fx, c.alloc_weight_fy, c.alloc_weight_mz])
-    move = (float(c.alloc_move_weight), float(c.alloc_move_util_start))
+    move = (float(c.alloc_move_weight), float(c.alloc_move_util_start),
+            float(c.alloc_move_radial_share))
     if name == "jz":
         return Objective(c.k_gamma, weights, c.demand_scale_n, c.alloc_moment_scale_m, *move)
     if name == "jd":
@@ -207,8 +208,8 @@ class Allocator:
         sanitise_and_build_qp(
             d_in, steer_in, fz_in, fp_in, mu, vx, self._fz_min, self._a, self._b, self._track,
             self._dinv, self._relax_x, self._relax_y, *self._taus, self._brake_from_n, obj.q,
-            obj.rho, obj.rate_gain, obj.move_weight, obj.move_util_start, self._d,
-            self._steer, fz, self._fp,
+            obj.rho, obj.rate_gain, obj.move_weight, obj.move_util_start,
+            obj.move_radial_share, self._d, self._steer, fz, self._fp,
             M, self._ms, self._ds, scale, u_prev, self._tau, self._P, self._c)
         cs = self.constraint
         cs.prepare(fz, mu, inputs)

@@ -26,8 +26,15 @@ u_0 = ``move_util_start`` gets the scaled term
 
 (physically (m g)^2 r_w ||(f_w - f_prev_w) / (mu Fz_hat_w)||^2): zero in the linear range,
 so below the limit J_z and J_d are the paper's, and W_r = ``move_weight`` on a tire at its
-friction limit. With V~ = V + diag(r), piqp's 1/2 u'Pu + c'u has
-P = 2 (M~' Q M~ + rho I + V~) and c = -2 (M~' Q d~ + V~ u_prev).
+friction limit. The move may be split into its part along the friction circle and its
+radial part, n_w = u_prev_w / p_w: with ``move_radial_share`` k the term is
+r_w [(t_w . (u_w - u_prev_w))^2 + k (n_w . (u_w - u_prev_w))^2], t_w perpendicular to n_w
+(k = 1: the isotropic term above; k = 0: only the slide along the bound is penalised, the
+tire may still unload at once). Per wheel that is the 2x2 block
+B_w = r_w (I - (1 - k) n_w n_w'), and since t_w . u_prev_w = 0 its linear part is
+-2 r_w k u_prev_w. With V~ = V + diag(r), piqp's 1/2 u'Pu + c'u has
+P = 2 (M~' Q M~ + rho I + V~) - 2 blockdiag(r_w (1 - k) n_w n_w') and
+c = -2 (M~' Q d~ + V~ u_prev) + 2 (1 - k) r_w u_prev_w (per wheel).
 """
 
 from __future__ import annotations
@@ -87,11 +94,14 @@ class Objective:
 
     def __init__(self, k_gamma: float, demand_weights: np.ndarray, force_scale_n: float,
                  moment_scale_m: float, move_weight: float = 0.0,
-                 move_util_start: float = 0.9) -> None:
-        if not (move_weight >= 0.0 and 0.0 <= move_util_start < 1.0):
-            raise ValueError("move_weight must be >= 0 and move_util_start in [0, 1)")
+                 move_util_start: float = 0.9, move_radial_share: float = 1.0) -> None:
+        if not (move_weight >= 0.0 and 0.0 <= move_util_start < 1.0
+                and 0.0 <= move_radial_share <= 1.0):
+            raise ValueError("move_weight must be >= 0, move_util_start in [0, 1) and "
+                             "move_radial_share in [0, 1]")
         self.move_weight = float(move_weight)
         self.move_util_start = float(move_util_start)
+        self.move_radial_share = float(move_radial_share)
         self.k_gamma = float(k_gamma)
         self.force_scale_n = float(force_scale_n)
         self.moment_scale_m = float(moment_scale_m)
@@ -126,6 +136,16 @@ class Objective:
         np.matmul(mq, d_scaled, out=c)
         c += v * u_prev
         c *= -2.0
+        off = 1.0 - self.move_radial_share
+        r = self._r
+        if off > 0.0 and r.any():
+            for w in range(4):
+                j = 2 * w
+                p = float(np.hypot(u_prev[j], u_prev[j + 1]))
+                if r[j] > 0.0:
+                    n = u_prev[j:j + 2] / p
+                    P[j:j + 2, j:j + 2] -= (2.0 * r[j] * off) * np.outer(n, n)
+                    c[j:j + 2] += (2.0 * r[j] * off) * u_prev[j:j + 2]
 
 
 class DynamicsObjective(Objective):
@@ -135,9 +155,9 @@ class DynamicsObjective(Objective):
 
     def __init__(self, k_gamma: float, k_d: float, demand_weights: np.ndarray,
                  force_scale_n: float, moment_scale_m: float, move_weight: float = 0.0,
-                 move_util_start: float = 0.9) -> None:
+                 move_util_start: float = 0.9, move_radial_share: float = 1.0) -> None:
         super().__init__(k_gamma, demand_weights, force_scale_n, moment_scale_m,
-                         move_weight, move_util_start)
+                         move_weight, move_util_start, move_radial_share)
         self.k_d = float(k_d)
         self.rate_gain = self.k_d / self.force_scale_n
 

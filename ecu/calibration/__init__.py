@@ -115,6 +115,9 @@ class Calibration:
     # alloc_move_util_start of mu Fz_hat, rising linearly to the full weight at 1 (0: off)
     alloc_move_weight: float = 0.0
     alloc_move_util_start: float = 0.9
+    # share of the radial direction (towards or away from the friction circle) in that term:
+    # 1 = every direction alike, 0 = only the slide along the bound
+    alloc_move_radial_share: float = 1.0
     # control core extensions (ecu-control), appended with defaults
     heading_kp: float = 1.0  # 1/s, heading term added to the yaw-rate reference of eq. (15)
     # s, residual lag the eq. (24) compensation leaves the steering / torque actuators
@@ -265,6 +268,7 @@ _POSITIVE = {
 
 
 _FRACTION_BELOW_ONE = {"alloc_move_util_start"}
+_FRACTION = {"alloc_move_radial_share"}
 
 
 def _range_of(field_name: str) -> Range:
@@ -273,6 +277,8 @@ def _range_of(field_name: str) -> Range:
     finite."""
     if field_name in _FRACTION_BELOW_ONE:
         return Range(0.0, 1.0, hi_open=True)
+    if field_name in _FRACTION:
+        return Range(0.0, 1.0)
     if field_name in _SIGNED:
         return ANY_FINITE
     return POSITIVE if field_name in _POSITIVE else NON_NEGATIVE

@@ -29,8 +29,9 @@ from .helpers import CAL, cruise_inputs, random_inputs
 _arr = lambda n, lo, hi: st.lists(st.floats(lo, hi), min_size=n, max_size=n)  # noqa: E731
 
 
-def _cal(weight: float, start: float = 0.9) -> Calibration:
-    return dataclasses.replace(CAL, alloc_move_weight=weight, alloc_move_util_start=start)
+def _cal(weight: float, start: float = 0.9, radial: float = 1.0) -> Calibration:
+    return dataclasses.replace(CAL, alloc_move_weight=weight, alloc_move_util_start=start,
+                               alloc_move_radial_share=radial)
 
 
 def test_weight_is_zero_up_to_the_start_and_full_at_the_limit() -> None:
@@ -98,12 +99,13 @@ def test_zero_weight_is_the_qp_without_the_term(objective: str) -> None:
 @settings(max_examples=100, deadline=None)
 @given(d=_arr(3, -2e4, 2e4), steer=_arr(4, -0.7, 0.7), fz=_arr(4, 100.0, 9000.0),
        mu=st.floats(0.05, 2.0), fp=_arr(8, -1.2, 1.2), vx=st.floats(-40.0, 60.0),
-       weight=st.floats(0.0, 1.0), start=st.floats(0.0, 0.99))
+       weight=st.floats(0.0, 1.0), start=st.floats(0.0, 0.99),
+       radial=st.sampled_from([0.0, 0.3, 1.0]))
 def test_kernel_equals_the_reference_with_the_term(objective, d, steer, fz, mu, fp, vx, weight,
-                                                   start) -> None:
+                                                   start, radial) -> None:
     """The compiled build against ``Objective.build`` with the move term on (previous forces
     drawn as utilisations, so every part of the ramp is hit)."""
-    alloc = Allocator(objective, "afv", _cal(weight, start))
+    alloc = Allocator(objective, "afv", _cal(weight, start, radial))
     obj = alloc.objective
     d, steer, fz = map(np.array, (d, steer, fz))
     fp = np.array(fp) * np.repeat(mu * fz, 2)
@@ -113,6 +115,7 @@ def test_kernel_equals_the_reference_with_the_term(objective, d, steer, fz, mu, 
     build_qp(d, steer, fz, mu, fp, vx, alloc._a, alloc._b, alloc._track, alloc._dinv,
              alloc._relax_x, alloc._relax_y, *alloc._taus, alloc._brake_from_n, obj.q,
              obj.rho, obj.rate_gain, obj.move_weight, obj.move_util_start,
+             obj.move_radial_share,
              out["M"], out["ms"], out["ds"], out["scale"], out["u_prev"], out["tau"], P,
              out["c"])
     scale = np.repeat(mu * fz, 2)
@@ -129,8 +132,9 @@ def test_kernel_equals_the_reference_with_the_term(objective, d, steer, fz, mu, 
 
 def _physical_minimiser(alloc: Allocator, d, steer, fz, mu, fp, vx) -> np.ndarray:
     """argmin over f (newtons) of sum w^2 (d - M f)^2 + k_gamma^2 sum (f / (mu Fz))^2
-    + k_d^2 sum (tau (f - fp))^2 + (m g)^2 sum r ((f - fp) / (mu Fz))^2, by lstsq on the
-    stacked residual rows (J_d's term only for jd)."""
+    + k_d^2 sum (tau (f - fp))^2 + (m g)^2 sum_w r_w [(t_w . e_w)^2 + k (n_w . e_w)^2]
+    with e_w = (f_w - fp_w) / (mu Fz_w), n_w along fp_w, t_w across it (J_d's term only for
+    jd), by lstsq on the stacked residual rows."""
     cal = alloc.cal
     M = effectiveness_matrix(steer, cal.a_m, cal.b_m, cal.track_m)
     s = np.repeat(mu * fz, 2)
@@ -140,23 +144,31 @@ def _physical_minimiser(alloc: Allocator, d, steer, fz, mu, fp, vx) -> np.ndarra
     kd = cal.k_d if alloc.objective.name == "jd" else 0.0
     r = move_weights(fp / s, cal.alloc_move_weight, cal.alloc_move_util_start)
     mg = cal.demand_scale_n
-    rows = [w[:, None] * M, np.diag(cal.k_gamma / s), np.diag(kd * tau),
-            np.diag(mg * np.sqrt(r) / s)]
-    rhs = [w * d, np.zeros(8), kd * tau * fp, mg * np.sqrt(r) / s * fp]
-    A = np.vstack(rows)
-    b = np.concatenate(rhs)
-    return np.linalg.lstsq(A, b, rcond=None)[0]
+    rows = [w[:, None] * M, np.diag(cal.k_gamma / s), np.diag(kd * tau)]
+    rhs = [w * d, np.zeros(8), kd * tau * fp]
+    for wh in range(4):
+        j = 2 * wh
+        n = fp[j:j + 2] / np.hypot(fp[j], fp[j + 1])
+        t = np.array([-n[1], n[0]])
+        for vec, share in ((t, 1.0), (n, cal.alloc_move_radial_share)):
+            row = np.zeros(8)
+            row[j:j + 2] = mg * np.sqrt(r[j] * share) / s[j] * vec
+            rows.append(row[None, :])
+            rhs.append(np.array([row @ fp]))
+    return np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
 
 
 @pytest.mark.parametrize("objective", ["jz", "jd"])
 @pytest.mark.parametrize("weight", [0.0, 0.003, 0.03, 0.3])
-def test_allocation_is_the_closed_form_minimiser(objective: str, weight: float) -> None:
+@pytest.mark.parametrize("radial", [0.0, 1.0])
+def test_allocation_is_the_closed_form_minimiser(objective: str, weight: float,
+                                                 radial: float) -> None:
     """Where no constraint is active (the box, previous forces at 0.92-0.97 of mu Fz along
     the diagonal, a demand they nearly deliver) piqp's allocation is the closed-form
     minimiser of the physical objective with the move term, to 1 N (without the term the
     problem is flat along the null space, rho = 2.7e-6, and piqp's tolerance leaves a few
     newtons there: 5 N)."""
-    alloc = Allocator(objective, "box", _cal(weight))
+    alloc = Allocator(objective, "box", _cal(weight, radial=radial))
     rng = np.random.default_rng(7)
     steer = np.array([0.05, 0.05, 0.0, 0.0])
     fz = np.array([3400.0, 2600.0, 3300.0, 2500.0])
