@@ -26,7 +26,7 @@ def build_qp(
     relax_y: np.ndarray, tau_drive: float, tau_brake: float, tau_steer: float,
     brake_from_n: float,
     q: np.ndarray, rho: float, kd_over_fs: float, move_w: float, move_u0: float,
-    move_k: float,
+    move_k: float, scale_prev: np.ndarray,
     M: np.ndarray, ms: np.ndarray, ds: np.ndarray, scale: np.ndarray, u_prev: np.ndarray,
     tau: np.ndarray, P: np.ndarray, c: np.ndarray,
 ) -> None:
@@ -34,7 +34,8 @@ def build_qp(
 
     ``kd_over_fs`` is k_d / (m g) for J_d and 0 for J_z (no rate term); ``move_w``,
     ``move_u0`` and ``move_k`` are the move-suppression weight, the utilisation where it
-    starts and its radial share (:mod:`.objectives`)."""
+    starts and its radial share, its anchor fp / scale_prev (the previous utilisation; fp /
+    scale where scale_prev is not positive) (:mod:`.objectives`)."""
     half = 0.5 * track
     inv_v = 1.0 / max(abs(vx), V_MIN_MPS)
     for i in range(4):
@@ -62,10 +63,7 @@ def build_qp(
         u_prev[j] = fp[j] / scale[j]
     for i in range(8):
         t = kd_over_fs * tau[i] * scale[i]
-        w = i - i % 2
-        p = math.hypot(u_prev[w], u_prev[w + 1])
-        g = min(max((p - move_u0) / (1.0 - move_u0), 0.0), 1.0)
-        v_i = t * t + move_w * g
+        v_i = t * t
         acc_c = 0.0
         for r in range(3):
             acc_c += ms[r, i] * q[r] * ds[r]
@@ -76,22 +74,25 @@ def build_qp(
                 acc += ms[r, i] * q[r] * ms[r, j]
             P[i, j] = 2.0 * acc
         P[i, i] += 2.0 * (rho + v_i)
-    off = 1.0 - move_k
-    if off > 0.0 and move_w > 0.0:
+    if move_w > 0.0:
+        off = 1.0 - move_k
         for w in range(0, 8, 2):
-            p = math.hypot(u_prev[w], u_prev[w + 1])
+            sx = scale_prev[w] if scale_prev[w] > 0.0 else scale[w]
+            ax = fp[w] / sx
+            ay = fp[w + 1] / sx
+            p = math.hypot(ax, ay)
             g = min(max((p - move_u0) / (1.0 - move_u0), 0.0), 1.0)
             r = move_w * g
             if r > 0.0:
-                nx = u_prev[w] / p
-                ny = u_prev[w + 1] / p
+                nx = ax / p
+                ny = ay / p
                 k2 = 2.0 * r * off
-                P[w, w] -= k2 * (nx * nx)
+                P[w, w] += 2.0 * r - k2 * (nx * nx)
                 P[w, w + 1] -= k2 * (nx * ny)
                 P[w + 1, w] -= k2 * (ny * nx)
-                P[w + 1, w + 1] -= k2 * (ny * ny)
-                c[w] += k2 * u_prev[w]
-                c[w + 1] += k2 * u_prev[w + 1]
+                P[w + 1, w + 1] += 2.0 * r - k2 * (ny * ny)
+                c[w] -= 2.0 * r * move_k * ax
+                c[w + 1] -= 2.0 * r * move_k * ay
 
 
 @njit(cache=True)
@@ -107,7 +108,7 @@ def sanitise_and_build_qp(
     relax_y: np.ndarray, tau_drive: float, tau_brake: float, tau_steer: float,
     brake_from_n: float,
     q: np.ndarray, rho: float, kd_over_fs: float, move_w: float, move_u0: float,
-    move_k: float,
+    move_k: float, scale_prev: np.ndarray,
     d: np.ndarray, steer: np.ndarray, fz: np.ndarray, fp: np.ndarray,
     M: np.ndarray, ms: np.ndarray, ds: np.ndarray, scale: np.ndarray, u_prev: np.ndarray,
     tau: np.ndarray, P: np.ndarray, c: np.ndarray,
@@ -128,7 +129,7 @@ def sanitise_and_build_qp(
     vx = _finite_or(vx, 0.0)
     build_qp(d, steer, fz, mu, fp, vx, a, b, track, dinv, relax_x, relax_y, tau_drive,
              tau_brake, tau_steer, brake_from_n, q, rho, kd_over_fs, move_w, move_u0,
-             move_k, M, ms, ds, scale, u_prev, tau, P, c)
+             move_k, scale_prev, M, ms, ds, scale, u_prev, tau, P, c)
 
 
 @njit(cache=True)

@@ -156,6 +156,10 @@ class Allocator:
         self._G = np.zeros((m, 8), order="F")
         self._h = np.zeros(m)
         self._scale = np.ones(8)
+        # the previous cycle's scale mu Fz_hat (0: none yet), for the move-suppression
+        # anchor f_prev / scale_prev (the previous utilisation)
+        self._scale_prev = np.zeros(8)
+        self._solved_once = False
         self._tau = np.zeros(8)
         self._u_prev = np.zeros(8)
         self._d = np.zeros(3)
@@ -205,11 +209,14 @@ class Allocator:
         # input guards, effectiveness_matrix, force_time_constants and objective.build in
         # one kernel
         obj = self.objective
+        if self._solved_once:
+            self._scale_prev[:] = scale
+        self._solved_once = True
         sanitise_and_build_qp(
             d_in, steer_in, fz_in, fp_in, mu, vx, self._fz_min, self._a, self._b, self._track,
             self._dinv, self._relax_x, self._relax_y, *self._taus, self._brake_from_n, obj.q,
             obj.rho, obj.rate_gain, obj.move_weight, obj.move_util_start,
-            obj.move_radial_share, self._d, self._steer, fz, self._fp,
+            obj.move_radial_share, self._scale_prev, self._d, self._steer, fz, self._fp,
             M, self._ms, self._ds, scale, u_prev, self._tau, self._P, self._c)
         cs = self.constraint
         cs.prepare(fz, mu, inputs)

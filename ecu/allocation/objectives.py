@@ -19,22 +19,20 @@ so the minimiser is the physical one, exactly.
 Move suppression (both objectives; not in the paper): near the friction limit the demand no
 longer pins a saturated tire's force down (fx is almost free on a bound near pure lateral
 saturation, and rho is tiny), so the optimum slides along the bound from period to period.
-A wheel w whose previous allocation uses a share p_w = ||u_prev_w|| of mu Fz_hat above
-u_0 = ``move_util_start`` gets the scaled term
+The term anchors each wheel at its previous utilisation a_w = f_prev_w / (mu Fz_hat_w of
+the previous period) (so that a saturated tire stays saturated while its load changes) and,
+on a wheel whose previous utilisation p_w = ||a_w|| exceeds u_0 = ``move_util_start``, adds
 
-    r_w ||u_w - u_prev_w||^2,   r_w = W_r g(p_w),   g(p) = clip((p - u_0) / (1 - u_0), 0, 1),
+    r_w [(t_w . (u_w - a_w))^2 + k (n_w . (u_w - a_w))^2],
+    r_w = W_r g(p_w),   g(p) = clip((p - u_0) / (1 - u_0), 0, 1),
 
-(physically (m g)^2 r_w ||(f_w - f_prev_w) / (mu Fz_hat_w)||^2): zero in the linear range,
-so below the limit J_z and J_d are the paper's, and W_r = ``move_weight`` on a tire at its
-friction limit. The move may be split into its part along the friction circle and its
-radial part, n_w = u_prev_w / p_w: with ``move_radial_share`` k the term is
-r_w [(t_w . (u_w - u_prev_w))^2 + k (n_w . (u_w - u_prev_w))^2], t_w perpendicular to n_w
-(k = 1: the isotropic term above; k = 0: only the slide along the bound is penalised, the
-tire may still unload at once). Per wheel that is the 2x2 block
-B_w = r_w (I - (1 - k) n_w n_w'), and since t_w . u_prev_w = 0 its linear part is
--2 r_w k u_prev_w. With V~ = V + diag(r), piqp's 1/2 u'Pu + c'u has
-P = 2 (M~' Q M~ + rho I + V~) - 2 blockdiag(r_w (1 - k) n_w n_w') and
-c = -2 (M~' Q d~ + V~ u_prev) + 2 (1 - k) r_w u_prev_w (per wheel).
+with n_w = a_w / p_w, t_w perpendicular to it, k = ``move_radial_share`` (1: every direction
+alike; 0: only the slide along the friction circle, the tire may unload at once) and
+W_r = ``move_weight`` on a tire at its friction limit. Zero in the linear range, so below
+the limit J_z and J_d are the paper's. Per wheel the term is the 2x2 block
+B_w = r_w (I - (1 - k) n_w n_w') around a_w; since B_w a_w = r_w k a_w, piqp's
+1/2 u'Pu + c'u has P = 2 (M~' Q M~ + rho I + V + blockdiag(B_w)) and
+c = -2 (M~' Q d~ + V u_prev + k r a).
 """
 
 from __future__ import annotations
@@ -49,8 +47,9 @@ _DIAG = np.arange(8)
 
 def move_weights(u_prev: np.ndarray, move_weight: float, util_start: float,
                  out: np.ndarray | None = None) -> np.ndarray:
-    """Scaled move-suppression weights (8,), both entries of wheel w equal to
-    ``move_weight * clip((||u_prev_w|| - util_start) / (1 - util_start), 0, 1)``."""
+    """Scaled move-suppression weights r (8,), both entries of wheel w equal to
+    ``move_weight * clip((||u_prev_w|| - util_start) / (1 - util_start), 0, 1)``
+    (u_prev: the anchor, the previous utilisation)."""
     r = np.zeros(8) if out is None else out
     p = np.hypot(u_prev[0::2], u_prev[1::2])
     g = np.clip((p - util_start) / (1.0 - util_start), 0.0, 1.0)
@@ -120,10 +119,12 @@ class Objective:
         return self.v
 
     def build(self, m_scaled: np.ndarray, d_scaled: np.ndarray, u_prev: np.ndarray,
-              scale: np.ndarray, tau_s: np.ndarray, P: np.ndarray, c: np.ndarray) -> None:
-        """Fill P (8, 8, Fortran order) and c (8,) in place for the scaled problem."""
-        v = self.rate_weights(scale, tau_s) + move_weights(
-            u_prev, self.move_weight, self.move_util_start, out=self._r)
+              scale: np.ndarray, tau_s: np.ndarray, P: np.ndarray, c: np.ndarray,
+              u_move: np.ndarray | None = None) -> None:
+        """Fill P (8, 8, Fortran order) and c (8,) in place for the scaled problem.
+
+        u_move: the move-suppression anchor a (the previous utilisation); u_prev if None."""
+        v = self.rate_weights(scale, tau_s)
         mq = self._mq
         np.multiply(m_scaled.T, self.q, out=mq)
         np.matmul(mq, m_scaled, out=P)
@@ -136,16 +137,16 @@ class Objective:
         np.matmul(mq, d_scaled, out=c)
         c += v * u_prev
         c *= -2.0
-        off = 1.0 - self.move_radial_share
-        r = self._r
-        if off > 0.0 and r.any():
+        if self.move_weight > 0.0:
+            a = u_prev if u_move is None else u_move
+            r = move_weights(a, self.move_weight, self.move_util_start, out=self._r)
+            k = self.move_radial_share
             for w in range(4):
                 j = 2 * w
-                p = float(np.hypot(u_prev[j], u_prev[j + 1]))
                 if r[j] > 0.0:
-                    n = u_prev[j:j + 2] / p
-                    P[j:j + 2, j:j + 2] -= (2.0 * r[j] * off) * np.outer(n, n)
-                    c[j:j + 2] += (2.0 * r[j] * off) * u_prev[j:j + 2]
+                    n = a[j:j + 2] / float(np.hypot(a[j], a[j + 1]))
+                    P[j:j + 2, j:j + 2] += 2.0 * r[j] * (np.eye(2) - (1.0 - k) * np.outer(n, n))
+                    c[j:j + 2] -= 2.0 * r[j] * k * a[j:j + 2]
 
 
 class DynamicsObjective(Objective):

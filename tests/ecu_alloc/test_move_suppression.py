@@ -100,22 +100,25 @@ def test_zero_weight_is_the_qp_without_the_term(objective: str) -> None:
 @given(d=_arr(3, -2e4, 2e4), steer=_arr(4, -0.7, 0.7), fz=_arr(4, 100.0, 9000.0),
        mu=st.floats(0.05, 2.0), fp=_arr(8, -1.2, 1.2), vx=st.floats(-40.0, 60.0),
        weight=st.floats(0.0, 1.0), start=st.floats(0.0, 0.99),
-       radial=st.sampled_from([0.0, 0.3, 1.0]))
+       radial=st.sampled_from([0.0, 0.3, 1.0]), load_ratio=st.floats(0.7, 1.3),
+       first=st.booleans())
 def test_kernel_equals_the_reference_with_the_term(objective, d, steer, fz, mu, fp, vx, weight,
-                                                   start, radial) -> None:
+                                                   start, radial, load_ratio, first) -> None:
     """The compiled build against ``Objective.build`` with the move term on (previous forces
-    drawn as utilisations, so every part of the ramp is hit)."""
+    drawn as utilisations, so every part of the ramp is hit; the previous period's loads
+    differ from this one's by load_ratio, or there is no previous period)."""
     alloc = Allocator(objective, "afv", _cal(weight, start, radial))
     obj = alloc.objective
     d, steer, fz = map(np.array, (d, steer, fz))
-    fp = np.array(fp) * np.repeat(mu * fz, 2)
+    scale_prev = np.zeros(8) if first else np.repeat(mu * fz * load_ratio, 2)
+    fp = np.array(fp) * (np.repeat(mu * fz, 2) if first else scale_prev)
     out = {k: np.zeros(s) for k, s in (("M", (3, 8)), ("ms", (3, 8)), ("ds", 3),
                                         ("scale", 8), ("u_prev", 8), ("tau", 8), ("c", 8))}
     P = np.zeros((8, 8), order="F")
     build_qp(d, steer, fz, mu, fp, vx, alloc._a, alloc._b, alloc._track, alloc._dinv,
              alloc._relax_x, alloc._relax_y, *alloc._taus, alloc._brake_from_n, obj.q,
              obj.rho, obj.rate_gain, obj.move_weight, obj.move_util_start,
-             obj.move_radial_share,
+             obj.move_radial_share, scale_prev,
              out["M"], out["ms"], out["ds"], out["scale"], out["u_prev"], out["tau"], P,
              out["c"])
     scale = np.repeat(mu * fz, 2)
@@ -125,7 +128,8 @@ def test_kernel_equals_the_reference_with_the_term(objective, d, steer, fz, mu, 
                                brake_from_n=alloc._brake_from_n)
     P_ref = np.zeros((8, 8), order="F")
     c_ref = np.zeros(8)
-    obj.build(ms, d * alloc._dinv, fp / scale, scale, tau, P_ref, c_ref)
+    anchor = fp / scale if first else fp / scale_prev
+    obj.build(ms, d * alloc._dinv, fp / scale, scale, tau, P_ref, c_ref, u_move=anchor)
     np.testing.assert_allclose(out["c"], c_ref, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(P, P_ref, rtol=1e-12, atol=1e-12)
 
