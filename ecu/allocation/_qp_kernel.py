@@ -25,17 +25,13 @@ def build_qp(
     a: float, b: float, track: float, dinv: np.ndarray, relax_x: np.ndarray,
     relax_y: np.ndarray, tau_drive: float, tau_brake: float, tau_steer: float,
     brake_from_n: float,
-    q: np.ndarray, rho: float, kd_over_fs: float, move_w: float, move_u0: float,
-    move_k: float, scale_prev: np.ndarray,
+    q: np.ndarray, rho: float, kd_over_fs: float,
     M: np.ndarray, ms: np.ndarray, ds: np.ndarray, scale: np.ndarray, u_prev: np.ndarray,
     tau: np.ndarray, P: np.ndarray, c: np.ndarray,
 ) -> None:
     """Fill M (3, 8), ms = D^-1 M S, ds = D^-1 d, scale, u_prev, tau (8,), P (8, 8), c (8,).
 
-    ``kd_over_fs`` is k_d / (m g) for J_d and 0 for J_z (no rate term); ``move_w``,
-    ``move_u0`` and ``move_k`` are the move-suppression weight, the utilisation where it
-    starts and its radial share, its anchor fp / scale_prev (the previous utilisation; fp /
-    scale where scale_prev is not positive) (:mod:`.objectives`)."""
+    ``kd_over_fs`` is k_d / (m g) for J_d and 0 for J_z (no rate term)."""
     half = 0.5 * track
     inv_v = 1.0 / max(abs(vx), V_MIN_MPS)
     for i in range(4):
@@ -74,25 +70,48 @@ def build_qp(
                 acc += ms[r, i] * q[r] * ms[r, j]
             P[i, j] = 2.0 * acc
         P[i, i] += 2.0 * (rho + v_i)
-    if move_w > 0.0:
-        off = 1.0 - move_k
-        for w in range(0, 8, 2):
-            sx = scale_prev[w] if scale_prev[w] > 0.0 else scale[w]
-            ax = fp[w] / sx
-            ay = fp[w + 1] / sx
-            p = math.hypot(ax, ay)
-            g = min(max((p - move_u0) / (1.0 - move_u0), 0.0), 1.0)
-            r = move_w * g
-            if r > 0.0:
-                nx = ax / p
-                ny = ay / p
-                k2 = 2.0 * r * off
-                P[w, w] += 2.0 * r - k2 * (nx * nx)
-                P[w, w + 1] -= k2 * (nx * ny)
-                P[w + 1, w] -= k2 * (ny * nx)
-                P[w + 1, w + 1] += 2.0 * r - k2 * (ny * ny)
-                c[w] -= 2.0 * r * move_k * ax
-                c[w + 1] -= 2.0 * r * move_k * ay
+
+
+@njit(cache=True)
+def add_move_term(
+    fp: np.ndarray, scale_prev: np.ndarray, scale: np.ndarray, normals: np.ndarray,
+    offsets: np.ndarray, move_w: float, move_u0: float, move_k: float, P: np.ndarray,
+    c: np.ndarray,
+) -> None:
+    """The move-suppression term added to P and c (:func:`.objectives.move_term`, the same
+    arithmetic): per wheel, anchor a = fp / scale_prev, weight from its utilisation |a|,
+    n the normal of the half-plane nearest to a, block r (I - (1 - k) n n') around a."""
+    if move_w <= 0.0:
+        return
+    k_rows = normals.shape[1]
+    for w in range(4):
+        j = 2 * w
+        s_prev = scale_prev[j] if scale_prev[j] > 0.0 else scale[j]
+        ax = fp[j] / s_prev
+        ay = fp[j + 1] / s_prev
+        best = math.inf
+        ib = 0
+        for i in range(k_rows):
+            sl = offsets[w, i] - (normals[w, i, 0] * ax + normals[w, i, 1] * ay)
+            if sl < best:
+                best = sl
+                ib = i
+        p = math.hypot(ax, ay)
+        g = min(max((p - move_u0) / (1.0 - move_u0), 0.0), 1.0)
+        r = move_w * g
+        if r > 0.0:
+            nx = normals[w, ib, 0]
+            ny = normals[w, ib, 1]
+            off = 1.0 - move_k
+            bxx = r * (1.0 - off * nx * nx)
+            bxy = r * (0.0 - off * nx * ny)
+            byy = r * (1.0 - off * ny * ny)
+            P[j, j] += 2.0 * bxx
+            P[j, j + 1] += 2.0 * bxy
+            P[j + 1, j] += 2.0 * bxy
+            P[j + 1, j + 1] += 2.0 * byy
+            c[j] -= 2.0 * (bxx * ax + bxy * ay)
+            c[j + 1] -= 2.0 * (bxy * ax + byy * ay)
 
 
 @njit(cache=True)
@@ -107,8 +126,7 @@ def sanitise_and_build_qp(
     a: float, b: float, track: float, dinv: np.ndarray, relax_x: np.ndarray,
     relax_y: np.ndarray, tau_drive: float, tau_brake: float, tau_steer: float,
     brake_from_n: float,
-    q: np.ndarray, rho: float, kd_over_fs: float, move_w: float, move_u0: float,
-    move_k: float, scale_prev: np.ndarray,
+    q: np.ndarray, rho: float, kd_over_fs: float,
     d: np.ndarray, steer: np.ndarray, fz: np.ndarray, fp: np.ndarray,
     M: np.ndarray, ms: np.ndarray, ds: np.ndarray, scale: np.ndarray, u_prev: np.ndarray,
     tau: np.ndarray, P: np.ndarray, c: np.ndarray,
@@ -128,8 +146,8 @@ def sanitise_and_build_qp(
         fp[j] = _finite_or(fp_in[j], 0.0)
     vx = _finite_or(vx, 0.0)
     build_qp(d, steer, fz, mu, fp, vx, a, b, track, dinv, relax_x, relax_y, tau_drive,
-             tau_brake, tau_steer, brake_from_n, q, rho, kd_over_fs, move_w, move_u0,
-             move_k, scale_prev, M, ms, ds, scale, u_prev, tau, P, c)
+             tau_brake, tau_steer, brake_from_n, q, rho, kd_over_fs,
+             M, ms, ds, scale, u_prev, tau, P, c)
 
 
 @njit(cache=True)

@@ -25,7 +25,7 @@ import numpy as np
 from ecu.calibration import Calibration
 from ecu.numeric import all_finite
 
-from ._qp_kernel import assemble_rows, sanitise_and_build_qp
+from ._qp_kernel import add_move_term, assemble_rows, sanitise_and_build_qp
 from .afv import AfvConstraint
 from .constraints import (
     BoxConstraint,
@@ -82,13 +82,11 @@ def make_objective(name: str, cal: Calibration) -> Objective:
     """Objective by option name: "jz" (eq. 19) | "jd" (eq. 22)."""
     c = cal
     weights = np.array([c.alloc_weight_fx, c.alloc_weight_fy, c.alloc_weight_mz])
-    move = (float(c.alloc_move_weight), float(c.alloc_move_util_start),
-            float(c.alloc_move_radial_share))
     if name == "jz":
-        return Objective(c.k_gamma, weights, c.demand_scale_n, c.alloc_moment_scale_m, *move)
+        return Objective(c.k_gamma, weights, c.demand_scale_n, c.alloc_moment_scale_m)
     if name == "jd":
         return DynamicsObjective(c.k_gamma, c.k_d, weights, c.demand_scale_n,
-                                 c.alloc_moment_scale_m, *move)
+                                 c.alloc_moment_scale_m)
     raise ValueError(f"unknown objective {name!r}")
 
 
@@ -160,6 +158,13 @@ class Allocator:
         # anchor f_prev / scale_prev (the previous utilisation)
         self._scale_prev = np.zeros(8)
         self._solved_once = False
+        if not (cal.alloc_move_weight >= 0.0 and 0.0 <= cal.alloc_move_util_start < 1.0
+                and 0.0 <= cal.alloc_move_radial_share <= 1.0):
+            raise ValueError("alloc_move_weight must be >= 0, alloc_move_util_start in [0, 1) "
+                             "and alloc_move_radial_share in [0, 1]")
+        self._move_w = float(cal.alloc_move_weight)
+        self._move_u0 = float(cal.alloc_move_util_start)
+        self._move_k = float(cal.alloc_move_radial_share)
         self._tau = np.zeros(8)
         self._u_prev = np.zeros(8)
         self._d = np.zeros(3)
@@ -215,12 +220,14 @@ class Allocator:
         sanitise_and_build_qp(
             d_in, steer_in, fz_in, fp_in, mu, vx, self._fz_min, self._a, self._b, self._track,
             self._dinv, self._relax_x, self._relax_y, *self._taus, self._brake_from_n, obj.q,
-            obj.rho, obj.rate_gain, obj.move_weight, obj.move_util_start,
-            obj.move_radial_share, self._scale_prev, self._d, self._steer, fz, self._fp,
+            obj.rho, obj.rate_gain, self._d, self._steer, fz, self._fp,
             M, self._ms, self._ds, scale, u_prev, self._tau, self._P, self._c)
         cs = self.constraint
         cs.prepare(fz, mu, inputs)
         self._assemble_constraints()
+        # move suppression on wheels at their bound (objectives.move_term)
+        add_move_term(self._fp, self._scale_prev, scale, cs.normals, cs.offsets,
+                      self._move_w, self._move_u0, self._move_k, self._P, self._c)
         t1 = time.perf_counter()
 
         total_iter = 0

@@ -14,25 +14,13 @@ J_phys = (m g)^2 J~ with
     M~ = D^-1 M S,  q = (w_fx^2, w_fy^2, w_mz^2 l^2),  rho = (k_gamma / (m g))^2,
     v_i = (k_d tau_i s_i / (m g))^2,
 
-so the minimiser is the physical one, exactly.
+so the minimiser is the physical one, exactly. piqp minimises 1/2 u'Pu + c'u, hence
+P = 2 (M~' Q M~ + rho I + V) and c = -2 (M~' Q d~ + V u_prev).
 
-Move suppression (both objectives; not in the paper): near the friction limit the demand no
-longer pins a saturated tire's force down (fx is almost free on a bound near pure lateral
-saturation, and rho is tiny), so the optimum slides along the bound from period to period.
-The term anchors each wheel at its previous utilisation a_w = f_prev_w / (mu Fz_hat_w of
-the previous period) (so that a saturated tire stays saturated while its load changes) and,
-on a wheel whose previous utilisation p_w = ||a_w|| exceeds u_0 = ``move_util_start``, adds
-
-    r_w [(t_w . (u_w - a_w))^2 + k (n_w . (u_w - a_w))^2],
-    r_w = W_r g(p_w),   g(p) = clip((p - u_0) / (1 - u_0), 0, 1),
-
-with n_w = a_w / p_w, t_w perpendicular to it, k = ``move_radial_share`` (1: every direction
-alike; 0: only the slide along the friction circle, the tire may unload at once) and
-W_r = ``move_weight`` on a tire at its friction limit. Zero in the linear range, so below
-the limit J_z and J_d are the paper's. Per wheel the term is the 2x2 block
-B_w = r_w (I - (1 - k) n_w n_w') around a_w; since B_w a_w = r_w k a_w, piqp's
-1/2 u'Pu + c'u has P = 2 (M~' Q M~ + rho I + V + blockdiag(B_w)) and
-c = -2 (M~' Q d~ + V u_prev + k r a).
+Move suppression (:func:`move_term`, added to P and c once the cycle's constraint set is
+known; both objectives; not in the paper): where a tire's allocation lies on its bound the
+demand no longer pins it down (fx is almost free on a bound near pure lateral saturation,
+rho is tiny), so the optimum slides or hops along the bound from period to period.
 """
 
 from __future__ import annotations
@@ -43,19 +31,6 @@ from ecu.numeric import V_MIN_MPS
 
 _DIAG = np.arange(8)
 """Speed floor for relaxation time constants sigma/|vx| (a tire at rest has none)."""
-
-
-def move_weights(u_prev: np.ndarray, move_weight: float, util_start: float,
-                 out: np.ndarray | None = None) -> np.ndarray:
-    """Scaled move-suppression weights r (8,), both entries of wheel w equal to
-    ``move_weight * clip((||u_prev_w|| - util_start) / (1 - util_start), 0, 1)``
-    (u_prev: the anchor, the previous utilisation)."""
-    r = np.zeros(8) if out is None else out
-    p = np.hypot(u_prev[0::2], u_prev[1::2])
-    g = np.clip((p - util_start) / (1.0 - util_start), 0.0, 1.0)
-    r[0::2] = move_weight * g
-    r[1::2] = r[0::2]
-    return r
 
 
 def force_time_constants(
@@ -92,15 +67,7 @@ class Objective:
     name = "jz"
 
     def __init__(self, k_gamma: float, demand_weights: np.ndarray, force_scale_n: float,
-                 moment_scale_m: float, move_weight: float = 0.0,
-                 move_util_start: float = 0.9, move_radial_share: float = 1.0) -> None:
-        if not (move_weight >= 0.0 and 0.0 <= move_util_start < 1.0
-                and 0.0 <= move_radial_share <= 1.0):
-            raise ValueError("move_weight must be >= 0, move_util_start in [0, 1) and "
-                             "move_radial_share in [0, 1]")
-        self.move_weight = float(move_weight)
-        self.move_util_start = float(move_util_start)
-        self.move_radial_share = float(move_radial_share)
+                 moment_scale_m: float) -> None:
         self.k_gamma = float(k_gamma)
         self.force_scale_n = float(force_scale_n)
         self.moment_scale_m = float(moment_scale_m)
@@ -109,7 +76,6 @@ class Objective:
         self.rho = (self.k_gamma / self.force_scale_n) ** 2
         self.v = np.zeros(8)
         self._mq = np.empty((8, 3))
-        self._r = np.zeros(8)
         # v_i = (rate_gain tau_i s_i)^2: k_d / (m g) for J_d, 0 for J_z (the compiled build)
         self.rate_gain = 0.0
 
@@ -119,11 +85,8 @@ class Objective:
         return self.v
 
     def build(self, m_scaled: np.ndarray, d_scaled: np.ndarray, u_prev: np.ndarray,
-              scale: np.ndarray, tau_s: np.ndarray, P: np.ndarray, c: np.ndarray,
-              u_move: np.ndarray | None = None) -> None:
-        """Fill P (8, 8, Fortran order) and c (8,) in place for the scaled problem.
-
-        u_move: the move-suppression anchor a (the previous utilisation); u_prev if None."""
+              scale: np.ndarray, tau_s: np.ndarray, P: np.ndarray, c: np.ndarray) -> None:
+        """Fill P (8, 8, Fortran order) and c (8,) in place for the scaled problem."""
         v = self.rate_weights(scale, tau_s)
         mq = self._mq
         np.multiply(m_scaled.T, self.q, out=mq)
@@ -137,16 +100,6 @@ class Objective:
         np.matmul(mq, d_scaled, out=c)
         c += v * u_prev
         c *= -2.0
-        if self.move_weight > 0.0:
-            a = u_prev if u_move is None else u_move
-            r = move_weights(a, self.move_weight, self.move_util_start, out=self._r)
-            k = self.move_radial_share
-            for w in range(4):
-                j = 2 * w
-                if r[j] > 0.0:
-                    n = a[j:j + 2] / float(np.hypot(a[j], a[j + 1]))
-                    P[j:j + 2, j:j + 2] += 2.0 * r[j] * (np.eye(2) - (1.0 - k) * np.outer(n, n))
-                    c[j:j + 2] -= 2.0 * r[j] * k * a[j:j + 2]
 
 
 class DynamicsObjective(Objective):
@@ -155,10 +108,8 @@ class DynamicsObjective(Objective):
     name = "jd"
 
     def __init__(self, k_gamma: float, k_d: float, demand_weights: np.ndarray,
-                 force_scale_n: float, moment_scale_m: float, move_weight: float = 0.0,
-                 move_util_start: float = 0.9, move_radial_share: float = 1.0) -> None:
-        super().__init__(k_gamma, demand_weights, force_scale_n, moment_scale_m,
-                         move_weight, move_util_start, move_radial_share)
+                 force_scale_n: float, moment_scale_m: float) -> None:
+        super().__init__(k_gamma, demand_weights, force_scale_n, moment_scale_m)
         self.k_d = float(k_d)
         self.rate_gain = self.k_d / self.force_scale_n
 
@@ -166,3 +117,37 @@ class DynamicsObjective(Objective):
         t = (self.k_d / self.force_scale_n) * tau_s * scale
         np.multiply(t, t, out=self.v)
         return self.v
+
+
+def move_term(f_prev: np.ndarray, scale_prev: np.ndarray, scale: np.ndarray,
+              normals: np.ndarray, offsets: np.ndarray, move_weight: float,
+              util_start: float, radial_share: float, P: np.ndarray, c: np.ndarray) -> None:
+    """Add the move-suppression term to P (8, 8) and c (8,) in place (readable reference of
+    ``_qp_kernel.add_move_term``).
+
+    Anchor a_w = f_prev_w / scale_prev_w, the previous allocation as a utilisation (so a
+    tire at its limit stays there while its load changes; scale where scale_prev is not
+    positive, i.e. before the first cycle). Weight r_w = W_r g(p_w), p_w = |a_w|,
+    g(p) = clip((p - u_0) / (1 - u_0), 0, 1): zero below u_0 of the friction circle, so in
+    the linear range J_z and J_d are the paper's. The term is
+    r_w [(t_w . (u_w - a_w))^2 + k (n_w . (u_w - a_w))^2] with n_w the (unit) normal of the
+    half-plane n . u <= h of the wheel's set nearest to a_w (the edge it sits on), t_w along
+    that edge, k = ``radial_share`` (0: only the slide along the bound is penalised; the
+    tire may still leave the bound, or be pushed back by it, at once). As the 2x2 block
+    B_w = r_w (I - (1 - k) n n') around a_w: P += 2 B_w, c -= 2 B_w a_w.
+    """
+    if move_weight <= 0.0:
+        return
+    for w in range(4):
+        j = 2 * w
+        s_prev = scale_prev[j] if scale_prev[j] > 0.0 else scale[j]
+        a = f_prev[j:j + 2] / s_prev
+        i = int(np.argmin(offsets[w] - normals[w] @ a))
+        p = float(np.hypot(a[0], a[1]))
+        g = min(max((p - util_start) / (1.0 - util_start), 0.0), 1.0)
+        r = move_weight * g
+        if r > 0.0:
+            n = normals[w, i]
+            B = r * (np.eye(2) - (1.0 - radial_share) * np.outer(n, n))
+            P[j:j + 2, j:j + 2] += 2.0 * B
+            c[j:j + 2] -= 2.0 * (B @ a)

@@ -1,10 +1,11 @@
-"""Move suppression of the allocation: r_w ||u_w - u_prev_w||^2 on tires near their limit.
+"""Move suppression of the allocation on tires at their bound (``objectives.move_term``).
 
-Oracles: the weight's definition at its exact boundaries; with the weight at zero the QP
-(and its solution) is the one without the term; the allocator's solution against the
-closed-form minimiser of the physical objective, formed independently in newtons as a
-stacked linear least-squares problem (numpy lstsq), where no constraint is active; and the
-one-wheel closed form u = (q m d + r u_prev) / (q m^2 + r) of a hand-built scalar problem.
+Oracles: the weight's definition at its exact boundaries on a hand-built box; the compiled
+kernel against the numpy reference on every constraint set's real half-planes; with the
+weight at zero the QP is the one without the term (and the allocation unchanged); the
+allocator's solution against the closed-form minimiser of the physical objective, formed
+independently in newtons as a stacked linear least-squares problem (numpy lstsq), where no
+constraint is active; and the one-variable closed form u = (q m d + r a) / (q m^2 + r).
 """
 
 from __future__ import annotations
@@ -14,222 +15,255 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from dbc.validate import InputError
-from ecu.allocation._qp_kernel import build_qp
+from ecu.allocation._qp_kernel import add_move_term
 from ecu.allocation.allocator import Allocator
 from ecu.allocation.effectiveness import effectiveness_matrix
-from ecu.allocation.objectives import Objective, force_time_constants, move_weights
+from ecu.allocation.objectives import force_time_constants, move_term
 from ecu.calibration import Calibration
 
 from .helpers import CAL, cruise_inputs, random_inputs
 
-_arr = lambda n, lo, hi: st.lists(st.floats(lo, hi), min_size=n, max_size=n)  # noqa: E731
 
-
-def _cal(weight: float, start: float = 0.9, radial: float = 1.0) -> Calibration:
+def _cal(weight: float, start: float = 0.9, radial: float = 0.0) -> Calibration:
     return dataclasses.replace(CAL, alloc_move_weight=weight, alloc_move_util_start=start,
                                alloc_move_radial_share=radial)
 
 
+def _box() -> tuple[np.ndarray, np.ndarray]:
+    n = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    return np.broadcast_to(n, (4, 4, 2)).copy(), np.ones((4, 4))
+
+
+def _added(f_prev, scale_prev, scale, normals, offsets, w, u0, k):
+    P = np.zeros((8, 8))
+    c = np.zeros(8)
+    move_term(f_prev, scale_prev, scale, normals, offsets, w, u0, k, P, c)
+    return P, c
+
+
 def test_weight_is_zero_up_to_the_start_and_full_at_the_limit() -> None:
-    """Exact boundaries of g(p) = clip((p - u0) / (1 - u0), 0, 1), per wheel, both axes."""
-    u0 = 0.8
-    # wheel utilisations 0.8 (the start), 0.9 (half-way), 1.0 (the limit), 1.3 (beyond)
-    u_prev = np.array([0.8, 0.0, 0.0, -0.9, 0.6, 0.8, -1.3, 0.0])
-    r = move_weights(u_prev, 0.5, u0)
-    np.testing.assert_allclose(r, [0.0, 0.0, 0.25, 0.25, 0.5, 0.5, 0.5, 0.5], atol=1e-15)
-    below = np.nextafter(0.8, 0.0)
-    assert move_weights(np.array([below, 0, 0, 0, 0, 0, 0, 0.0]), 0.5, u0)[0] == 0.0
-    assert move_weights(np.array([0.85, 0, 0, 0, 0, 0, 0, 0.0]), 0.5, u0)[0] > 0.0
-    assert not move_weights(u_prev, 0.0, u0).any()
+    """u_0 = 0.8, anchors of utilisation 0.8 (the start), 0.9 (half-way), 1.0 (the limit)
+    and 1.3 (beyond: clipped); the box |u_x|, |u_y| <= 1 gives the direction: with radial
+    share 0 the block is r along the nearest edge and nothing across it, the linear part
+    -2 r times the anchor's component along that edge."""
+    normals, offsets = _box()
+    scale = np.full(8, 1000.0)
+    f_prev = np.array([800.0, 0.0, 0.0, -900.0, 600.0, 800.0, -1300.0, 0.0])
+    P, c = _added(f_prev, np.zeros(8), scale, normals, offsets, 0.5, 0.8, 0.0)
+    # wheel 0: p = 0.8 -> r = 0; wheel 1: p = 0.9 -> r = 0.25, nearest edge u_y = -1,
+    # along x; wheel 2: p = 1, nearest edge u_y = 1 (slack 0.2 against 0.4) -> r = 0.5
+    # along x; wheel 3: p = 1.3 -> r = 0.5, nearest edge u_x = -1, along y
+    np.testing.assert_allclose(np.diag(P), [0.0, 0.0, 0.5, 0.0, 1.0, 0.0, 0.0, 1.0],
+                               atol=1e-15)
+    assert not (P - np.diag(np.diag(P))).any()
+    np.testing.assert_allclose(c, [0, 0, 0, 0, -0.6, 0, 0, 0], atol=1e-15)
+    just_below = np.array([np.nextafter(800.0, 0.0), 0, 0, 0, 0, 0, 0, 0.0])
+    assert not _added(just_below, np.zeros(8), scale, normals, offsets, 0.5, 0.8, 0.0)[0].any()
+    assert not _added(f_prev, np.zeros(8), scale, normals, offsets, 0.0, 0.8, 0.0)[0].any()
+    # radial share 1: the full r I around the anchor, every direction alike
+    P1, c1 = _added(f_prev, np.zeros(8), scale, normals, offsets, 0.5, 0.8, 1.0)
+    np.testing.assert_allclose(np.diag(P1)[4:6], [1.0, 1.0], atol=1e-15)
+    np.testing.assert_allclose(c1[4:6], [-0.6, -0.8], atol=1e-15)
 
 
-def test_shipped_value_and_files_without_the_key(tmp_path) -> None:
-    """A calibration TOML without the key has the term off; util_start must be below 1."""
-    from ecu.calibration import _HERE  # the shipped presets
-
-    src = (_HERE / "default.toml").read_text()
-    lines = [ln for ln in src.splitlines() if not ln.startswith("alloc_move_")]
-    p = tmp_path / "old.toml"
-    p.write_text("\n".join(lines) + "\n")
-    old = Calibration.load(p)
-    assert old.alloc_move_weight == 0.0
-    bad = src.replace("[allocation]\n", "[allocation]\nalloc_move_util_start = 1.0\n", 1)
-    bad = "\n".join(ln for ln in bad.splitlines()
-                    if not ln.startswith("alloc_move_util_start = 0"))
-    p.write_text(bad + "\n")
-    with pytest.raises(InputError, match="alloc_move_util_start"):
-        Calibration.load(p)
+def test_anchor_is_the_previous_utilisation() -> None:
+    """With the previous period's scale the anchor is f_prev / scale_prev: a tire that was
+    on its bound is still on it when its load has changed (weight full), and the term holds
+    it at that utilisation (c = -2 r a)."""
+    normals, offsets = _box()
+    f_prev = np.array([0.0, 2000.0] * 4)
+    scale_prev = np.full(8, 2000.0)  # previous utilisation u_y = 1
+    scale = np.full(8, 2500.0)       # the load has risen by a quarter
+    P, c = _added(f_prev, scale_prev, scale, normals, offsets, 0.4, 0.9, 1.0)
+    np.testing.assert_allclose(np.diag(P), [0.8] * 8, atol=1e-15)
+    np.testing.assert_allclose(c[1::2], [-0.8] * 4, atol=1e-15)
+    P0, _ = _added(f_prev, np.zeros(8), scale, normals, offsets, 0.4, 0.9, 1.0)
+    assert not P0.any()  # measured against the new scale it is at 0.8: no term
 
 
-def _reference_p_c(ms, ds, u_prev, v, q, rho):
+@pytest.mark.parametrize("constraint", ["box", "octagon", "circle", "afv"])
+def test_kernel_equals_the_reference(constraint: str) -> None:
+    """``add_move_term`` against ``move_term`` on each set's real half-planes, random
+    anchors in and beyond the ramp, random previous scales, radial shares 0, 0.3, 1."""
+    rng = np.random.default_rng(21)
+    alloc = Allocator("jd", constraint, _cal(0.0))
+    cs = alloc.constraint
+    for _ in range(60):
+        d, steer, fz, mu, fp, ci = random_inputs(rng)
+        alloc.solve(d, steer, fz, mu, fp, ci)
+        scale = np.repeat(mu * fz, 2)
+        scale_prev = scale * rng.choice([0.0, 0.8, 1.0, 1.2])
+        f_prev = rng.uniform(-1.3, 1.3, 8) * scale
+        w, u0, k = rng.uniform(0.0, 2.0), rng.uniform(0.0, 0.99), rng.choice([0.0, 0.3, 1.0])
+        P0 = rng.normal(size=(8, 8))
+        c0 = rng.normal(size=8)
+        P_ref, c_ref = P0.copy(), c0.copy()
+        move_term(f_prev, scale_prev, scale, cs.normals, cs.offsets, w, u0, k, P_ref, c_ref)
+        P, c = np.asfortranarray(P0.copy()), c0.copy()
+        add_move_term(f_prev, scale_prev, scale, cs.normals, cs.offsets, w, u0, k, P, c)
+        np.testing.assert_allclose(P, P_ref, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(c, c_ref, rtol=1e-13, atol=1e-13)
+
+
+def _textbook_p_c(alloc: Allocator, fp: np.ndarray, scale: np.ndarray, vx: float):
     """P = 2 (M~' Q M~ + rho I + V), c = -2 (M~' Q d~ + V u_prev): the QP without the term."""
-    P = 2.0 * (ms.T @ np.diag(q) @ ms + rho * np.eye(8) + np.diag(v))
-    c = -2.0 * (ms.T @ (q * ds) + v * u_prev)
+    obj = alloc.objective
+    tau = force_time_constants(*alloc._taus, alloc._relax_x, alloc._relax_y, vx, fp[0::2],
+                               brake_from_n=alloc._brake_from_n)
+    v = obj.rate_weights(scale, tau).copy()
+    ms, ds = alloc._ms, alloc._ds
+    P = 2.0 * (ms.T @ np.diag(obj.q) @ ms + obj.rho * np.eye(8) + np.diag(v))
+    c = -2.0 * (ms.T @ (obj.q * ds) + v * fp / scale)
     return P, c
 
 
 @pytest.mark.parametrize("objective", ["jz", "jd"])
 def test_zero_weight_is_the_qp_without_the_term(objective: str) -> None:
-    """Oracle: P and c formed by the textbook expression without any move term; and the
-    solution of the whole allocation unchanged by u0 when the weight is zero."""
+    """Oracle: P and c by the textbook expression; and u_0 and the radial share change
+    nothing when the weight is zero."""
     rng = np.random.default_rng(3)
-    a0 = Allocator(objective, "afv", _cal(0.0, 0.2))
-    a1 = Allocator(objective, "afv", _cal(0.0, 0.95))
+    a0 = Allocator(objective, "afv", _cal(0.0, 0.2, 0.0))
+    a1 = Allocator(objective, "afv", _cal(0.0, 0.95, 1.0))
     for _ in range(40):
         d, steer, fz, mu, fp, ci = random_inputs(rng)
         fp = fp * 1.4  # utilisations up to ~1.4: in and beyond the ramp
         r0 = a0.solve(d, steer, fz, mu, fp, ci)
         r1 = a1.solve(d, steer, fz, mu, fp, ci)
         assert np.array_equal(r0.f, r1.f)
-        obj = a0.objective
-        tau = force_time_constants(*a0._taus, a0._relax_x, a0._relax_y, ci.vx_mps, fp[0::2],
-                                   brake_from_n=a0._brake_from_n)
         scale = np.repeat(mu * np.maximum(fz, a0._fz_min), 2)
-        v = obj.rate_weights(scale, tau).copy()
-        P, c = _reference_p_c(a0._ms, a0._ds, fp / scale, v, obj.q, obj.rho)
+        P, c = _textbook_p_c(a0, fp, scale, ci.vx_mps)
         np.testing.assert_allclose(a0._P, P, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(a0._c, c, rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("objective", ["jz", "jd"])
-@settings(max_examples=100, deadline=None)
-@given(d=_arr(3, -2e4, 2e4), steer=_arr(4, -0.7, 0.7), fz=_arr(4, 100.0, 9000.0),
-       mu=st.floats(0.05, 2.0), fp=_arr(8, -1.2, 1.2), vx=st.floats(-40.0, 60.0),
-       weight=st.floats(0.0, 1.0), start=st.floats(0.0, 0.99),
-       radial=st.sampled_from([0.0, 0.3, 1.0]), load_ratio=st.floats(0.7, 1.3),
-       first=st.booleans())
-def test_kernel_equals_the_reference_with_the_term(objective, d, steer, fz, mu, fp, vx, weight,
-                                                   start, radial, load_ratio, first) -> None:
-    """The compiled build against ``Objective.build`` with the move term on (previous forces
-    drawn as utilisations, so every part of the ramp is hit; the previous period's loads
-    differ from this one's by load_ratio, or there is no previous period)."""
-    alloc = Allocator(objective, "afv", _cal(weight, start, radial))
-    obj = alloc.objective
-    d, steer, fz = map(np.array, (d, steer, fz))
-    scale_prev = np.zeros(8) if first else np.repeat(mu * fz * load_ratio, 2)
-    fp = np.array(fp) * (np.repeat(mu * fz, 2) if first else scale_prev)
-    out = {k: np.zeros(s) for k, s in (("M", (3, 8)), ("ms", (3, 8)), ("ds", 3),
-                                        ("scale", 8), ("u_prev", 8), ("tau", 8), ("c", 8))}
-    P = np.zeros((8, 8), order="F")
-    build_qp(d, steer, fz, mu, fp, vx, alloc._a, alloc._b, alloc._track, alloc._dinv,
-             alloc._relax_x, alloc._relax_y, *alloc._taus, alloc._brake_from_n, obj.q,
-             obj.rho, obj.rate_gain, obj.move_weight, obj.move_util_start,
-             obj.move_radial_share, scale_prev,
-             out["M"], out["ms"], out["ds"], out["scale"], out["u_prev"], out["tau"], P,
-             out["c"])
-    scale = np.repeat(mu * fz, 2)
-    M = effectiveness_matrix(steer, alloc._a, alloc._b, alloc._track)
-    ms = M * scale * alloc._dinv[:, None]
-    tau = force_time_constants(*alloc._taus, alloc._relax_x, alloc._relax_y, vx, fp[0::2],
-                               brake_from_n=alloc._brake_from_n)
-    P_ref = np.zeros((8, 8), order="F")
-    c_ref = np.zeros(8)
-    anchor = fp / scale if first else fp / scale_prev
-    obj.build(ms, d * alloc._dinv, fp / scale, scale, tau, P_ref, c_ref, u_move=anchor)
-    np.testing.assert_allclose(out["c"], c_ref, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(P, P_ref, rtol=1e-12, atol=1e-12)
-
-
-def _physical_minimiser(alloc: Allocator, d, steer, fz, mu, fp, vx) -> np.ndarray:
+def _physical_rows(alloc: Allocator, d, steer, fz, mu, fp) -> tuple[np.ndarray, np.ndarray]:
     """argmin over f (newtons) of sum w^2 (d - M f)^2 + k_gamma^2 sum (f / (mu Fz))^2
-    + k_d^2 sum (tau (f - fp))^2 + (m g)^2 sum_w r_w [(t_w . e_w)^2 + k (n_w . e_w)^2]
-    with e_w = (f_w - fp_w) / (mu Fz_w), n_w along fp_w, t_w across it (J_d's term only for
-    jd), by lstsq on the stacked residual rows."""
+    + k_d^2 sum (tau (f - fp))^2 + (m g)^2 sum_w r_w [(t_w . e_w)^2 + k (n_w . e_w)^2],
+    e_w = (f_w - fp_w) / (mu Fz_w), r_w from the anchor's utilisation and, for the box,
+    n_w the axis of its larger component (J_d's term only for jd), as stacked residual rows
+    A f - b (J = ||A f - b||^2)."""
     cal = alloc.cal
     M = effectiveness_matrix(steer, cal.a_m, cal.b_m, cal.track_m)
     s = np.repeat(mu * fz, 2)
     w = np.array([cal.alloc_weight_fx, cal.alloc_weight_fy, cal.alloc_weight_mz])
-    tau = force_time_constants(*alloc._taus, alloc._relax_x, alloc._relax_y, vx, fp[0::2],
+    tau = force_time_constants(*alloc._taus, alloc._relax_x, alloc._relax_y, 0.0, fp[0::2],
                                brake_from_n=alloc._brake_from_n)
     kd = cal.k_d if alloc.objective.name == "jd" else 0.0
-    r = move_weights(fp / s, cal.alloc_move_weight, cal.alloc_move_util_start)
     mg = cal.demand_scale_n
+    u0, k = cal.alloc_move_util_start, cal.alloc_move_radial_share
     rows = [w[:, None] * M, np.diag(cal.k_gamma / s), np.diag(kd * tau)]
     rhs = [w * d, np.zeros(8), kd * tau * fp]
     for wh in range(4):
         j = 2 * wh
-        n = fp[j:j + 2] / np.hypot(fp[j], fp[j + 1])
-        t = np.array([-n[1], n[0]])
-        for vec, share in ((t, 1.0), (n, cal.alloc_move_radial_share)):
+        a = fp[j:j + 2] / s[j:j + 2]
+        axis = int(np.argmax(np.abs(a)))
+        p = float(np.hypot(a[0], a[1]))
+        r = cal.alloc_move_weight * min(max((p - u0) / (1.0 - u0), 0.0), 1.0)
+        n = np.eye(2)[axis]
+        t = np.eye(2)[1 - axis]
+        for vec, share in ((t, 1.0), (n, k)):
             row = np.zeros(8)
-            row[j:j + 2] = mg * np.sqrt(r[j] * share) / s[j] * vec
+            row[j:j + 2] = mg * np.sqrt(r * share) / s[j] * vec
             rows.append(row[None, :])
             rhs.append(np.array([row @ fp]))
-    return np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
+    return np.vstack(rows), np.concatenate(rhs)
+
+
+_STEER = np.array([0.05, 0.05, 0.0, 0.0])
+_FZ = np.array([3400.0, 2600.0, 3300.0, 2500.0])
+# previous forces 0.91-0.93 of mu Fz on one axis of the box: inside the ramp
+_UTIL = np.array([0.20, 0.93, 0.15, 0.92, -0.10, 0.93, 0.25, 0.91])
 
 
 @pytest.mark.parametrize("objective", ["jz", "jd"])
-@pytest.mark.parametrize("weight", [0.0, 0.003, 0.03, 0.3])
-@pytest.mark.parametrize("radial", [0.0, 1.0])
+@pytest.mark.parametrize(("weight", "radial"), [(0.0, 1.0), (0.003, 1.0), (0.03, 1.0),
+                                                (0.3, 1.0), (0.003, 0.0), (0.03, 0.0)])
 def test_allocation_is_the_closed_form_minimiser(objective: str, weight: float,
                                                  radial: float) -> None:
-    """Where no constraint is active (the box, previous forces at 0.92-0.97 of mu Fz along
-    the diagonal, a demand they nearly deliver) piqp's allocation is the closed-form
-    minimiser of the physical objective with the move term, to 1 N (without the term the
-    problem is flat along the null space, rho = 2.7e-6, and piqp's tolerance leaves a few
-    newtons there: 5 N)."""
+    """Where no constraint is active (the box, previous forces near it, a demand 0.7 times
+    what they deliver, so that the optimum lies between them and the interior) piqp's
+    allocation is the closed-form minimiser of the physical objective with the move term
+    (lstsq on the stacked rows), to 1 N. Without the term, or with its radial
+    share 0, the problem stays flat along part of the null space (the two fy of an axle,
+    held only by rho = 2.7e-6) and piqp's tolerance leaves up to ~100 N there: then its
+    objective must equal the minimum to 1e-7 (m g)^2, ten times piqp's eps_abs in the
+    scaled objective."""
     alloc = Allocator(objective, "box", _cal(weight, radial=radial))
     rng = np.random.default_rng(7)
-    steer = np.array([0.05, 0.05, 0.0, 0.0])
-    fz = np.array([3400.0, 2600.0, 3300.0, 2500.0])
-    mu = 1.0
-    fp = np.repeat(mu * fz, 2) * np.array([0.66, 0.67, 0.68, 0.65, -0.65, 0.69, -0.67, 0.67])
-    M = effectiveness_matrix(steer, CAL.a_m, CAL.b_m, CAL.track_m)
+    fp = np.repeat(_FZ, 2) * _UTIL
+    M = effectiveness_matrix(_STEER, CAL.a_m, CAL.b_m, CAL.track_m)
     for _ in range(5):
-        d = M @ fp + rng.normal(0.0, [300.0, 300.0, 300.0])
-        res = alloc.solve(d, steer, fz, mu, fp)
+        d = 0.7 * (M @ fp) + rng.normal(0.0, [100.0, 100.0, 100.0])
+        res = alloc.solve(d, _STEER, _FZ, 1.0, fp)
         assert res.fallback == "none"
-        u = res.f / np.repeat(mu * fz, 2)
-        assert np.abs(u).max() < 0.99  # the box is inactive: the closed form applies
-        want = _physical_minimiser(alloc, d, steer, fz, mu, fp, vx=0.0)
-        np.testing.assert_allclose(res.f, want, atol=1.0 if weight > 0.0 else 5.0)
+        A, b = _physical_rows(alloc, d, _STEER, _FZ, 1.0, fp)
+        want = np.linalg.lstsq(A, b, rcond=None)[0]
+        assert np.abs(want / np.repeat(_FZ, 2)).max() < 0.995  # the box is inactive
+        if weight * radial > 0.0:
+            np.testing.assert_allclose(res.f, want, atol=1.0)
+        else:
+            j_got = float(np.sum((A @ res.f - b) ** 2))
+            j_min = float(np.sum((A @ want - b) ** 2))
+            assert j_min - 1e-6 <= j_got <= j_min + 1e-7 * CAL.demand_scale_n ** 2
 
 
-def test_scalar_closed_form() -> None:
-    """A hand-built one-variable problem: min q (d - m u)^2 + r (u - u_prev)^2 has
-    u* = (q m d + r u_prev) / (q m^2 + r); ``Objective.build`` with rho = 0 and the term's
-    weight r gives a P, c whose minimiser -c / P is exactly that (per variable, on a
-    diagonal M~ of one demand row)."""
-    obj = Objective(0.0, np.array([1.0, 1.0, 1.0]), 1.0, 1.0, move_weight=0.4,
-                    move_util_start=0.5)
-    ms = np.zeros((3, 8))
-    ms[0, 0] = 0.7  # only u_0 acts, on the first demand row
-    ds = np.array([0.3, 0.0, 0.0])
-    u_prev = np.array([0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # g = (0.9 - 0.5) / 0.5
-    P = np.zeros((8, 8), order="F")
-    c = np.zeros(8)
-    obj.build(ms, ds, u_prev, np.ones(8), np.zeros(8), P, c)
-    q, m, d, r = 1.0, 0.7, 0.3, 0.4 * 0.8
-    want = (q * m * d + r * 0.9) / (q * m * m + r)
-    assert -c[0] / P[0, 0] == pytest.approx(want, rel=1e-14)
-    # with the previous force below the start the term vanishes: u* = d / m
-    u_prev[0] = 0.5
-    obj.build(ms, ds, u_prev, np.ones(8), np.zeros(8), P, c)
-    assert -c[0] / P[0, 0] == pytest.approx(d / m, rel=1e-14)
-
-
-def test_the_term_holds_saturated_wheels_and_leaves_light_ones() -> None:
-    """Same problem, weight 0 -> 0.3: the saturated wheels' move from their previous force
-    shrinks monotonically; a problem whose previous forces are all below the start gives
-    the same allocation for every weight (the paper's objective, untouched)."""
-    steer = np.array([0.05, 0.05, 0.0, 0.0])
-    fz = np.array([3400.0, 2600.0, 3300.0, 2500.0])
-    sat = np.repeat(fz, 2) * np.array([0.66, 0.67, 0.68, 0.65, -0.65, 0.69, -0.67, 0.67])
-    M = effectiveness_matrix(steer, CAL.a_m, CAL.b_m, CAL.track_m)
-    d = M @ sat + np.array([250.0, -200.0, 400.0])
-    moves = []
+def test_the_term_holds_wheels_at_the_limit_and_leaves_light_ones() -> None:
+    """Weight 0 -> 0.3 (radial share 1): the g-weighted distance sum_w g_w |u_w - a_w|^2 of
+    the allocation from its anchor falls monotonically (for a convex objective plus
+    W sum_w g_w |u_w - a_w|^2 it is non-increasing in W); with every previous force far
+    below the start the allocation is the same for every weight (the paper's objective)."""
+    near = np.repeat(_FZ, 2) * _UTIL
+    a = _UTIL
+    p = np.hypot(a[0::2], a[1::2])
+    g = np.repeat(np.clip((p - 0.9) / 0.1, 0.0, 1.0), 2)
+    M = effectiveness_matrix(_STEER, CAL.a_m, CAL.b_m, CAL.track_m)
+    d = M @ near + np.array([250.0, -200.0, 400.0])
+    dist = []
     for weight in (0.0, 0.003, 0.03, 0.3):
-        f = Allocator("jd", "box", _cal(weight)).solve(d, steer, fz, 1.0, sat).f
-        moves.append(float(np.linalg.norm(f - sat)))
-    assert all(b < a for a, b in itertools.pairwise(moves)), moves
-    light = 0.5 * sat  # utilisation 0.47
+        f = Allocator("jd", "box", _cal(weight, radial=1.0)).solve(d, _STEER, _FZ, 1.0,
+                                                                    near).f
+        dist.append(float(np.sum(g * (f / np.repeat(_FZ, 2) - a) ** 2)))
+    assert all(y < x for x, y in itertools.pairwise(dist)), dist
+    light = 0.4 * near
     d = M @ light + np.array([250.0, -200.0, 400.0])
-    ci = cruise_inputs(vx=22.0, steer=steer, fx_prev=light[0::2], fz=fz)
-    f0 = Allocator("jd", "afv", _cal(0.0)).solve(d, steer, fz, 1.0, light, ci).f
+    ci = cruise_inputs(vx=22.0, steer=_STEER, fx_prev=light[0::2], fz=_FZ)
+    f0 = Allocator("jd", "afv", _cal(0.0)).solve(d, _STEER, _FZ, 1.0, light, ci).f
     for weight in (0.003, 0.3):
-        f = Allocator("jd", "afv", _cal(weight)).solve(d, steer, fz, 1.0, light, ci).f
+        f = Allocator("jd", "afv", _cal(weight)).solve(d, _STEER, _FZ, 1.0, light, ci).f
         assert np.array_equal(f, f0)
+
+
+def test_one_variable_closed_form() -> None:
+    """min q (d - m u)^2 + r (u - a)^2 has u* = (q m d + r a) / (q m^2 + r): the term's
+    diagonal entry and linear part on one variable, with the demand part of a hand-built
+    QP added, give exactly that minimiser -c / P."""
+    normals, offsets = _box()
+    q, m, d = 1.0, 0.7, 0.3
+    a = 0.95  # anchor on wheel 0's x axis: p = 0.95, u_0 = 0.9 -> g = 0.5
+    P = np.zeros((8, 8))
+    c = np.zeros(8)
+    P[0, 0] = 2.0 * q * m * m
+    c[0] = -2.0 * q * m * d
+    f_prev = np.array([a, 0, 0, 0, 0, 0, 0, 0.0])
+    move_term(f_prev, np.zeros(8), np.ones(8), normals, offsets, 0.4, 0.9, 1.0, P, c)
+    r = 0.4 * 0.5
+    assert -c[0] / P[0, 0] == pytest.approx((q * m * d + r * a) / (q * m * m + r), rel=1e-14)
+
+
+def test_calibration_key_default_and_range(tmp_path) -> None:
+    """A calibration TOML without the keys has the term off; u_0 must be below 1."""
+    from ecu.calibration import _HERE  # the shipped presets
+
+    src = (_HERE / "default.toml").read_text()
+    lines = [ln for ln in src.splitlines() if not ln.startswith("alloc_move_")]
+    p = tmp_path / "old.toml"
+    p.write_text("\n".join(lines) + "\n")
+    assert Calibration.load(p).alloc_move_weight == 0.0
+    body = "\n".join(lines).replace("[allocation]\n", "[allocation]\nalloc_move_util_start = 1.0\n")
+    p.write_text(body + "\n")
+    with pytest.raises(InputError, match="alloc_move_util_start"):
+        Calibration.load(p)
+    with pytest.raises(ValueError, match="alloc_move_util_start"):
+        Allocator("jd", "afv", _cal(0.1, start=1.0))

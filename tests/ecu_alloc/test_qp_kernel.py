@@ -35,8 +35,7 @@ def test_build_qp_equals_the_reference_chain(objective, d, steer, fz, mu, fp, vx
     P = np.zeros((8, 8), order="F")
     build_qp(d, steer, fz, mu, fp, vx, alloc._a, alloc._b, alloc._track, alloc._dinv,
              alloc._relax_x, alloc._relax_y, *alloc._taus, alloc._brake_from_n, obj.q,
-             obj.rho, obj.rate_gain, obj.move_weight, obj.move_util_start,
-             obj.move_radial_share, np.zeros(8),
+             obj.rho, obj.rate_gain,
              out["M"], out["ms"], out["ds"], out["scale"], out["u_prev"], out["tau"], P,
              out["c"])
 
@@ -99,16 +98,13 @@ def test_guarded_build_equals_numpy_guards_then_build() -> None:
         build_qp(d_r, st_r, fz_r, mu, fp_r, vx if np.isfinite(vx) else 0.0, alloc._a,
                  alloc._b, alloc._track, alloc._dinv, alloc._relax_x, alloc._relax_y,
                  *alloc._taus, alloc._brake_from_n, obj.q, obj.rho, obj.rate_gain,
-                 obj.move_weight, obj.move_util_start, obj.move_radial_share, np.zeros(8),
                  ref["M"], ref["ms"], ref["ds"], ref["scale"], ref["u_prev"], ref["tau"],
                  P_ref, ref["c"])
         sane = [np.zeros(3), np.zeros(4), np.zeros(4), np.zeros(8)]
         sanitise_and_build_qp(d, steer, fz, fp, mu, vx, fz_min, alloc._a, alloc._b,
                               alloc._track, alloc._dinv, alloc._relax_x, alloc._relax_y,
                               *alloc._taus, alloc._brake_from_n, obj.q, obj.rho,
-                              obj.rate_gain, obj.move_weight, obj.move_util_start,
-                              obj.move_radial_share, np.zeros(8), *sane,
-                              got["M"], got["ms"], got["ds"],
+                              obj.rate_gain, *sane, got["M"], got["ms"], got["ds"],
                               got["scale"], got["u_prev"], got["tau"], P, got["c"])
         for got_in, want_in in zip(sane, (d_r, st_r, fz_r, fp_r), strict=True):
             assert np.array_equal(got_in, want_in)
