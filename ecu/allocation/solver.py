@@ -3,12 +3,18 @@
 min 1/2 u'Pu + c'u  s.t.  G u <= h, with fixed dimensions (n = 8, m = 4 K rows) so that
 ``update`` (allocation-free in piqp) applies. Iterations are bounded by ``max_iter``; piqp
 has no warm start (NOTES section 5). The caller decides what to do with a non-solved status.
+
+Before piqp, the exact interior optimum is tried (:mod:`._interior_kernel`): when the
+unconstrained minimiser satisfies every row it is the QP's unique optimum, returned as
+solved in 0 iterations; otherwise piqp solves the problem as given.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import piqp
+
+from ._interior_kernel import interior_optimum
 
 SOLVED = int(piqp.Status.PIQP_SOLVED)
 
@@ -17,7 +23,7 @@ class PiqpSolver:
     """Thin stateful wrapper: first call sets up, later calls update the same problem."""
 
     def __init__(self, n: int, m: int, max_iter: int = 50, eps_abs: float = 1e-8,
-                 eps_rel: float = 1e-9) -> None:
+                 eps_rel: float = 1e-9, exact_interior: bool = True) -> None:
         self.n = n
         self.m = m
         self._solver = piqp.DenseSolver()
@@ -25,10 +31,17 @@ class PiqpSolver:
         self._solver.settings.eps_abs = float(eps_abs)
         self._solver.settings.eps_rel = float(eps_rel)
         self._ready = False
+        self.exact_interior = exact_interior
+        self.interior = False  # the last solve was the exact interior optimum (no piqp)
+        self._L = np.zeros((n, n))
         self.x = np.zeros(n)
 
     def solve(self, P: np.ndarray, c: np.ndarray, G: np.ndarray, h: np.ndarray) -> tuple[int, int]:
         """Solve; returns (status, iterations). The iterate is in ``self.x`` (a copy)."""
+        if self.exact_interior and interior_optimum(P, c, G, h, self._L, self.x):
+            self.interior = True
+            return SOLVED, 0
+        self.interior = False
         s = self._solver
         if self._ready:
             s.update(P, c, None, None, G, None, h)  # (P, c, A, b, G, h_l, h_u)
