@@ -99,6 +99,15 @@ class EcuCore:
             dbc.CommandEncoder().encode(out.commands)
         dbc.StatusEncoder().encode(EcuStatus())
         self.controller.reset()
+        # the receive path and the feedback check on throw-away instances: their first
+        # calls load compiled kernels from the cache (4-5 ms in the first real cycle)
+        receiver = dbc.SensorReceiver(clock=self.clock)
+        for frame in dbc.SensorEncoder().encode(sensors):
+            receiver.feed(frame)
+        receiver.value()
+        monitor = CommandFeedbackMonitor(self.feedback.config)
+        monitor.note_commands(np.zeros(4), np.zeros(4))
+        monitor.check(np.zeros(4), np.zeros(4), 0.0)
 
     def feed(self, msg: can.Message) -> None:
         """Hand one received frame to the receive checks (never raises). A frame with one

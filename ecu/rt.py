@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import gc
 import os
+import time
+from collections.abc import Callable
 
 FALLBACK_NICE = -10
 """Niceness asked for when SCHED_FIFO is denied (granted where RLIMIT_NICE or
@@ -65,3 +67,57 @@ def collect_if_idle(slack_s: float, min_slack_s: float = 0.004) -> bool:
         gc.collect(0)
         return True
     return False
+
+
+class GcPauses:
+    """Every pass of the cyclic garbage collector while installed: its generation, its
+    pause (perf_counter around the pass) and whether it fell inside a cycle's deadline
+    window (``in_window`` is set by the loop between a release and the cycle's send).
+
+    With the collector frozen and manual (``configure_realtime``), every pass should be
+    one of the loop's own young-generation collections in the slack: ``in_window`` 0.
+    """
+
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+        self._clock = clock
+        self._t0 = 0.0
+        self.in_window = False
+        self.passes = [0, 0, 0]
+        self.max_pause_s = 0.0
+        self.total_pause_s = 0.0
+        self.passes_in_window = 0
+        self.max_pause_in_window_s = 0.0
+
+    def __call__(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._t0 = self._clock()
+            return
+        pause = self._clock() - self._t0
+        gen = int(info.get("generation", 0))
+        self.passes[min(max(gen, 0), 2)] += 1
+        self.max_pause_s = max(self.max_pause_s, pause)
+        self.total_pause_s += pause
+        if self.in_window:
+            self.passes_in_window += 1
+            self.max_pause_in_window_s = max(self.max_pause_in_window_s, pause)
+
+    def install(self) -> None:
+        if self not in gc.callbacks:
+            gc.callbacks.append(self)
+
+    def remove(self) -> None:
+        while self in gc.callbacks:
+            gc.callbacks.remove(self)
+
+    def summary(self) -> dict:
+        """Counts and pauses as plain JSON values (ms)."""
+        return {
+            "passes": sum(self.passes),
+            "passes_by_generation": list(self.passes),
+            "max_pause_ms": self.max_pause_s * 1e3,
+            "total_pause_ms": self.total_pause_s * 1e3,
+            "passes_in_deadline_window": self.passes_in_window,
+            "max_pause_in_deadline_window_ms": self.max_pause_in_window_s * 1e3,
+            "frozen_objects": gc.get_freeze_count(),
+            "tracked_objects": len(gc.get_objects()),
+        }

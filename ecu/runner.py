@@ -22,7 +22,7 @@ import numpy as np
 import dbc
 from dbc.codec import sensor_specs
 from ecu.node import EcuCore, cycle_row
-from ecu.rt import collect_if_idle
+from ecu.rt import GcPauses, collect_if_idle
 from ecu.schedule import PeriodicSchedule
 
 
@@ -63,10 +63,39 @@ DelayHook = Callable[[int, float], float]
 """Test-only fault hook: (cycle index, seconds since start) -> extra compute delay [s]."""
 
 
-def _percentiles(values: list[float]) -> dict[str, float]:
-    if not values:
+class Series:
+    """A per-cycle record of floats in a preallocated numpy buffer: no float object and
+    no list growth per cycle (capacity doubles, in the rare case that it runs out)."""
+
+    def __init__(self, capacity: int = 4096) -> None:
+        self._buf = np.empty(max(int(capacity), 16))
+        self._n = 0
+
+    def reserve(self, capacity: int) -> None:
+        """Make room for ``capacity`` values now (before the schedule starts)."""
+        if capacity > len(self._buf):
+            buf = np.empty(int(capacity))
+            buf[: self._n] = self._buf[: self._n]
+            self._buf = buf
+
+    def append(self, value: float) -> None:
+        if self._n == len(self._buf):
+            self.reserve(2 * len(self._buf))
+        self._buf[self._n] = value
+        self._n += 1
+
+    def __len__(self) -> int:
+        return self._n
+
+    def values(self) -> np.ndarray:
+        """The recorded values (a view, oldest first)."""
+        return self._buf[: self._n]
+
+
+def _percentiles(values: Series | list[float]) -> dict[str, float]:
+    arr = values.values() if isinstance(values, Series) else np.asarray(values, dtype=float)
+    if len(arr) == 0:
         return {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
-    arr = np.asarray(values)
     return {
         "p50": float(np.percentile(arr, 50)),
         "p99": float(np.percentile(arr, 99)),
@@ -84,15 +113,25 @@ class RunnerStats:
     late_wakeups: int = 0
     paced_cycles: int = 0
     complete_bursts: int = 0  # cycles whose drain ended on a complete sensor burst
-    step_ms: list[float] = field(default_factory=list)
-    sensor_to_command_ms: list[float] = field(default_factory=list)
-    wake_lateness_ms: list[float] = field(default_factory=list)
+    step_ms: Series = field(default_factory=Series)
+    sensor_to_command_ms: Series = field(default_factory=Series)
+    wake_lateness_ms: Series = field(default_factory=Series)
     # the sensor-to-command path in parts: the newest sensor frame's kernel receive stamp
     # to the start of the cycle's computation (delivery, waiting for the burst, intake),
     # and the end of the computation to the last frame sent (encode, monitor, send)
-    rx_to_compute_ms: list[float] = field(default_factory=list)
-    compute_to_sent_ms: list[float] = field(default_factory=list)
+    rx_to_compute_ms: Series = field(default_factory=Series)
+    compute_to_sent_ms: Series = field(default_factory=Series)
+    # the first overruns, each with what its cycle spent where (see EcuRunner.run)
+    overrun_cycles: list[dict] = field(default_factory=list)
 
+    def reserve(self, cycles: int) -> None:
+        for series in (self.step_ms, self.sensor_to_command_ms, self.wake_lateness_ms,
+                       self.rx_to_compute_ms, self.compute_to_sent_ms):
+            series.reserve(cycles)
+
+
+OVERRUN_RECORDS = 100
+"""Overruns recorded one by one in the summary (the count covers all of them)."""
 
 #: EcuCore.summary() keys that are a time on the core's clock
 EVENT_TIME_KEYS = ("feedback_first_mismatch_s", "foreign_first_seen_s")
@@ -114,6 +153,7 @@ class EcuRunner:
         rows_path: Path | None = None,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
+        cpu_clock: Callable[[], float] = time.thread_time,
     ) -> None:
         self.core = core
         self.bus = bus
@@ -127,7 +167,9 @@ class EcuRunner:
         self._rows_file = open(rows_path, "w") if rows_path is not None else None  # noqa: SIM115
         self.clock = clock
         self.sleep = sleep
+        self.cpu_clock = cpu_clock
         self.stats = RunnerStats()
+        self.gc = GcPauses()
         self._stop = False
         self._t0_s: float | None = None  # the first release, once run() has aligned
         self._last_sensor_rx = float("nan")
@@ -243,12 +285,29 @@ class EcuRunner:
         self._t0_s = t0
         sched = PeriodicSchedule(self.period_s, self.budget_s, t0_s=t0, clock=self.clock,
                                  sleep=self.sleep)
-        overran = False
         stats = self.stats
+        if duration_s is not None:
+            stats.reserve(int(duration_s / self.period_s) + 16)
+        gc_pauses = self.gc
+        gc_pauses.install()
+        try:
+            self._loop(sched, t0, duration_s, stats, gc_pauses)
+        finally:
+            gc_pauses.in_window = False
+            gc_pauses.remove()
+        stats.missed_command_periods += sched.missed_slots
+        return stats
+
+    def _loop(self, sched: PeriodicSchedule, t0: float, duration_s: float | None,
+              stats: RunnerStats, gc_pauses: GcPauses) -> None:
+        """The cycles of ``run``; ``gc_pauses.in_window`` marks each release-to-send span."""
+        overran = False
+        cpu_clock = self.cpu_clock
         while not self._stop:
             release = sched.wait_next()
             if duration_s is not None and release.t_release_s - t0 >= duration_s:
                 break
+            gc_pauses.in_window = True
             stats.wake_lateness_ms.append(release.lateness_s * 1e3)
             if release.lateness_s > self.budget_s:
                 stats.late_wakeups += 1
@@ -262,7 +321,9 @@ class EcuRunner:
                 injected_s = self.delay_hook(release.index, release.t_release_s - t0)
                 if injected_s > 0.0:
                     self.sleep(injected_s)
+            cpu0 = cpu_clock()
             result = self.core.cycle(now=t_compute, overrun_last_cycle=overran)
+            cpu_s = cpu_clock() - cpu0
             t_computed = self.clock()
             stats.cycles += 1
             stats.step_ms.append(result.step_us * 1e-3)
@@ -277,6 +338,20 @@ class EcuRunner:
             for frame in frames:
                 self.bus.send(frame)
             t_sent = self.clock()
+            gc_pauses.in_window = False
+            if overran and len(stats.overrun_cycles) < OVERRUN_RECORDS:
+                # where the cycle's time went: a compute much longer than its CPU time is
+                # the process waiting for a core (the machine stalled it), not its own work
+                stats.overrun_cycles.append({
+                    "cycle": release.index,
+                    "t_s": release.t_release_s - t0,
+                    "wake_late_ms": release.lateness_s * 1e3,
+                    "release_to_compute_ms": (t_compute - release.t_release_s) * 1e3,
+                    "compute_ms": result.step_us * 1e-3,
+                    "compute_cpu_ms": cpu_s * 1e3,
+                    "release_to_send_ms": (t_sent - release.t_release_s) * 1e3,
+                    "injected_delay_ms": injected_s * 1e3,
+                })
             if not overran and result.command_frames:
                 self._last_command_sent = t_sent
                 stats.sensor_to_command_ms.append((t_sent - self._last_sensor_rx) * 1e3)
@@ -298,8 +373,6 @@ class EcuRunner:
                     self._rows_file.flush()
             self._take_queued()
             collect_if_idle(release.deadline_s - self.clock())
-        stats.missed_command_periods += sched.missed_slots
-        return stats
 
     def summary(self) -> dict:
         """Everything the SIL summary needs from the ECU side."""
@@ -326,6 +399,8 @@ class EcuRunner:
                 "compute_to_sent": _percentiles(s.compute_to_sent_ms),
             },
             "deadline_budget_ms": self.budget_s * 1e3,
+            "gc": self.gc.summary(),
+            "overrun_cycles": list(s.overrun_cycles),
         }
 
     def close(self) -> None:

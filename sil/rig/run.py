@@ -38,7 +38,8 @@ FEEDBACK_KEYS = (
 NETNS_STOP_S = 2.5  # for the namespace child to stop both processes and write its record
 WALL_CLOCK_FIELDS = ("ecu_step_ms", "wall_s", "realtime_factor", "created", "out_dir",
                      "loop_wall_s", "first_cycle_unix_s", "started_unix_s",
-                     "process_started_unix_s", "ecu_latency_breakdown_ms")
+                     "process_started_unix_s", "ecu_latency_breakdown_ms", "ecu_gc",
+                     "ecu_overrun_cycles")
 
 
 def process_started_unix_s() -> float | None:
@@ -237,6 +238,11 @@ def compose_summary(cfg: RunConfig, man: Maneuver, trace: Trace,
         # stamp to the start of the computation, the computation, its end to the last
         # frame sent (each as p50/p99/max ms)
         "ecu_latency_breakdown_ms": ecu.get("latency_breakdown_ms"),
+        # real time only: the ECU's garbage-collector passes (count, pauses, any inside a
+        # deadline window) and its first overruns, each with wake-up lateness, compute
+        # wall and CPU time (a compute far above its CPU time: the machine stalled it)
+        "ecu_gc": ecu.get("gc"),
+        "ecu_overrun_cycles": ecu.get("overrun_cycles"),
         "command_period_ms": bus.command_period_ms,
         "limit_violations": plant.get("limit_violations", 0),
         "monitor_blocks": ecu.get("monitor_blocks", 0),
