@@ -59,6 +59,7 @@ def main() -> None:
           f"max |e_y| {e_max:.3f} m")
     total: list[float] = []
     stages: dict[str, list[float]] = {}
+    interior: list[bool] = []
     for _ in range(args.passes):
         ctl = Controller(Calibration.load("default"), Options())
         gc.collect()
@@ -68,10 +69,18 @@ def main() -> None:
             total.append((time.perf_counter() - t0) * 1e6)
             for k, v in out.diagnostics.timing_us.items():
                 stages.setdefault(k, []).append(v)
+            # 0 iterations: the QP's interior optimum, no piqp (ecu.allocation.solver)
+            interior.append(out.diagnostics.solver_iterations == 0)
     print(f"Controller.step over {len(total)} steps (us):")
     print(f"  {'step (outside)':16s} {pct(total)}")
     for k, v in stages.items():
         print(f"  {k:16s} {pct(v)}")
+    inner = np.asarray(interior)
+    alloc = np.asarray(stages.get("allocation", []))
+    if len(alloc) == len(inner) and inner.any() and (~inner).any():
+        print(f"  allocation by path: interior optimum (no piqp) in {inner.mean():.0%} of "
+              f"steps, p50 {np.percentile(alloc[inner], 50):.1f} us; piqp "
+              f"p50 {np.percentile(alloc[~inner], 50):.1f} us")
     load1, _, _ = os.getloadavg()
     print(f"machine load average (1 min) {load1:.2f} on {os.cpu_count()} CPUs: other processes "
           "on these cores show up in p99/max")
