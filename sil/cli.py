@@ -324,6 +324,7 @@ def entry() -> None:
     Any other command, an exception or a live thread exits normally.
     """
     argv = sys.argv[1:]
+    code: int | str | None
     try:
         code = main(argv)
     except SystemExit as exc:

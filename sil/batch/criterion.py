@@ -16,10 +16,11 @@ import ast
 import operator
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 from sil.batch.params import SpecError
 
-_COMPARE: dict[type, Callable[[object, object], bool]] = {
+_COMPARE: dict[type, Callable[[Any, Any], Any]] = {
     ast.Eq: operator.eq, ast.NotEq: operator.ne, ast.Lt: operator.lt,
     ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
 }
@@ -86,7 +87,7 @@ class Criterion:
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd):
             inner = self._value(node.operand)
             sign = -1 if isinstance(node.op, ast.USub) else 1
-            return lambda m: None if (v := inner(m)) is None else sign * v
+            return lambda m: None if (v := inner(m)) is None else sign * cast(float, v)
         if isinstance(node, ast.Compare):
             terms = [self._value(node.left)] + [self._value(c) for c in node.comparators]
             ops = []

@@ -48,6 +48,7 @@ import traceback
 import uuid
 from collections.abc import Callable, Hashable, Iterable, Iterator, Sequence
 from pathlib import Path
+from typing import Any, cast
 
 from sil.batch.keys import cache_key, code_version, config_from_dict, process_code_version
 from sil.rig.config import RunConfig
@@ -118,15 +119,15 @@ _PROBES: dict[tuple[str, str], bool] = {}
 
 
 def commit_entry(cache_dir: Path, key: str, part: Path, cfg_dict: dict, version: str,
-                 summary: dict, extra: object, post: str | None, wall_s: float,
-                 host: str, files_kept: bool = True) -> dict:
+                 summary: dict, extra: object, post: str | None, wall_s: float | None,
+                 host: str | None, files_kept: bool = True) -> dict:
     """Turn the run folder ``part`` (inside ``cache_dir``) into the cache entry ``key``:
     summary with its final ``out_dir``, ``run_meta.json`` last, then one rename. Returns
     the summary as stored."""
     final = cache_dir / key
     files = sorted(p.name for p in part.iterdir()
                    if p.is_file() and p.name not in ("summary.json", META_FILE))
-    summary = json_safe(dict(summary, out_dir=str(final)))
+    summary = cast(dict, json_safe(dict(summary, out_dir=str(final))))
     (part / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
     meta = {"config": cfg_dict, "code_version": version, "wall_s": wall_s, "host": host,
             "extra": {post: extra} if post else {}, "files": files, "files_kept": files_kept}
@@ -172,22 +173,22 @@ def run_point_here(cfg_dict: dict, runner: str, post: str | None, keep_files: bo
     t0 = time.perf_counter()
     host = socket.gethostname()
     version = process_code_version()
-    direct = (store is not None and store["version"] == version
-              and sees_probe(store["probe"], store["token"]))
+    direct = (store if store is not None and store["version"] == version
+              and sees_probe(store["probe"], store["token"]) else None)
     out = None
-    if direct:
+    if direct is not None:
         try:
-            out = part_dir(Path(store["dir"]), store["key"])
+            out = part_dir(Path(direct["dir"]), direct["key"])
         except OSError:  # seen but not writable here: send the files instead
-            direct = False
+            direct = None
     out = out or Path(tempfile.mkdtemp(prefix="sil-point-"))
     try:
         cfg = config_from_dict(cfg_dict)
         summary = resolve(runner)(cfg, out)
         extra = resolve(post)(cfg, out) if post else None
         wall_s = time.perf_counter() - t0
-        if direct:
-            summary = commit_entry(Path(store["dir"]), store["key"], out, cfg_dict, version,
+        if direct is not None:
+            summary = commit_entry(Path(direct["dir"]), direct["key"], out, cfg_dict, version,
                                    summary, extra, post, wall_s, host)
             return {"summary": summary, "extra": extra, "stored": True, "host": host,
                     "code_version": version, "wall_s": wall_s}
@@ -296,15 +297,15 @@ class Engine:
         self.worker_config = dict(worker_config or {})
         self._probe: Path | None = None
         self._token = uuid.uuid4().hex
-        self.client = None
-        self.cluster = None
-        self._ac = None
+        self.client: Any = None  # distributed objects, imported lazily
+        self.cluster: Any = None
+        self._ac: Any = None
         self._expected: int | None = None
-        self._bar = None
+        self._bar: Any = None
         self._done: dict[str, dict] = {}
-        self._inflight: dict[str, list[Hashable]] = {}
+        self._inflight: dict[str, list[Any]] = {}
         self._futures: dict[object, tuple[str, RunConfig]] = {}
-        self._ready: collections.deque[tuple[Hashable, dict]] = collections.deque()
+        self._ready: collections.deque[tuple[Any, dict]] = collections.deque()
         self.executed = 0
         self.failed = 0
         self.cached = 0
@@ -387,12 +388,12 @@ class Engine:
     def close(self) -> None:
         """Cancel what is still running, close the client, then the LocalCluster (its
         workers first), quietly; Ctrl-C meanwhile is ignored."""
-        from contextlib import nullcontext
+        from contextlib import AbstractContextManager, nullcontext
 
         if self._bar is not None:
             self._bar.close()
             self._bar = None
-        quiet = nullcontext()
+        quiet: AbstractContextManager[None] = nullcontext()
         if self.client is not None and self.cluster is not None:
             from sil.batch.worker_setup import ignoring_interrupts, quiet_shutdown
 
@@ -475,7 +476,7 @@ class Engine:
         bar.set_postfix(cached=self.cached, failed=self.failed, refresh=False)
         return key
 
-    def completed(self) -> Iterator[tuple[Hashable, dict]]:
+    def completed(self) -> Iterator[tuple[Any, dict]]:
         """(tag, record) of every added run as it finishes; runs may be added meanwhile."""
         while self._ready or self._inflight:
             while self._ready:

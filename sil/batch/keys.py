@@ -13,6 +13,7 @@ import json
 import platform
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 from sil.rig.config import RunConfig
 
@@ -74,4 +75,5 @@ def config_from_dict(d: dict) -> RunConfig:
     unknown = sorted(set(d) - names)
     if unknown:
         raise ValueError(f"unknown RunConfig fields {unknown}")
-    return RunConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+    fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+    return RunConfig(**fields)

@@ -18,6 +18,7 @@ import typing
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 from sil.rig.config import RunConfig
 
@@ -219,7 +220,8 @@ def point_config(values: Mapping[str, object], where: str = "point") -> RunConfi
         if typing.get_origin(ann) is tuple:
             value = tuple(value)  # type: ignore[arg-type]
         try:
-            cfg = dataclasses.replace(cfg, **{field: value})
+            change: dict[str, Any] = {field: value}
+            cfg = dataclasses.replace(cfg, **change)
         except (ValueError, TypeError) as exc:
             raise SpecError(f"{where} ({shown}): {exc}") from None
     return cfg

@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
 
+from sil.batch.keys import config_from_dict
 from sil.rig.config import RunConfig
 
 #: Summary keys that repeat the config (the table has the config's own columns).
@@ -47,8 +48,7 @@ def _names(maneuver: str, cfg_json: str) -> tuple[tuple[str, str], ...]:
     from sil.scenario import maneuvers
     from sil.scenario.trace import STANDARD_COLUMNS, Trace
 
-    cfg = RunConfig(**{k: tuple(v) if isinstance(v, list) else v
-                       for k, v in json.loads(cfg_json).items()})
+    cfg = config_from_dict(json.loads(cfg_json))
     man = maneuvers.build(maneuver, speed_mps=cfg.speed_mps)
     trace = Trace(STANDARD_COLUMNS)
     for k in range(3):

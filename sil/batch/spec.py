@@ -33,6 +33,7 @@ import itertools
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 from sil.batch.params import SpecError, canonical, lookup, point_config
 from sil.rig.config import RunConfig
@@ -96,8 +97,8 @@ def parse(data: dict, src: str = "spec") -> SweepSpec:
             if fld in base:
                 raise SpecError(f"{src}: {fld} is in both [base] and [grid]")
         names = list(grid)
-        points = [dict(zip(names, combo, strict=True))
-                  for combo in itertools.product(*(grid[n] for n in names))]
+        axes = [cast(list, grid[n]) for n in names]  # each checked to be a list above
+        points = [dict(zip(names, combo, strict=True)) for combo in itertools.product(*axes)]
     elif "point" in data:
         raw = data["point"]
         if not isinstance(raw, list) or not all(isinstance(p, dict) for p in raw) or not raw:

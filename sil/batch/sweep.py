@@ -7,6 +7,7 @@ import json
 import time
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 from sil.batch import table
 from sil.batch.engine import Engine, json_safe, machine_info
@@ -55,7 +56,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None,
     cache_dir = cache_dir or out / "runs"
     t0 = time.perf_counter()
     started = datetime.now(UTC).isoformat(timespec="seconds")
-    extra = {"runner": runner} if runner else {}
+    extra: dict[str, Any] = {"runner": runner} if runner else {}
     with Engine(cache_dir, scheduler=scheduler, workers=workers, force=force,
                 progress=progress, desc=f"sil sweep {spec.name}", processes=processes,
                 **extra) as engine:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from sil.batch.schema import metric_row
 
@@ -29,7 +30,8 @@ def row_of(point: int, record: Mapping[str, object]) -> dict[str, object]:
         "wall_s": record.get("wall_s"), "host": record.get("host"),
         "run_dir": None if error else record.get("run_dir"),
     }
-    for name, value in dict(record.get("config") or {}).items():
+    config = record.get("config")
+    for name, value in (config if isinstance(config, Mapping) else {}).items():
         row[name] = json.dumps(list(value)) if isinstance(value, list | tuple) else value
     if not error and record.get("summary"):
         for name, value in metric_row(record["summary"]).items():  # type: ignore[arg-type]
@@ -40,7 +42,7 @@ def row_of(point: int, record: Mapping[str, object]) -> dict[str, object]:
     return row
 
 
-def _column(values: list[object]):
+def _column(values: list[Any]):
     import pyarrow as pa
 
     present = [v for v in values if v is not None]

@@ -61,7 +61,7 @@ def chatter_thresholds_raw() -> dict[str, int]:
         msg = db.get_message_by_frame_id(spec.frame_id)
         for sig in spec.signals:
             dsig = msg.get_signal_by_name(sig.name)
-            out[sig.name] = round(CHATTER_THRESHOLDS[dsig.unit] / float(dsig.scale))
+            out[sig.name] = round(CHATTER_THRESHOLDS[str(dsig.unit)] / float(dsig.scale))
     return out
 
 
@@ -199,8 +199,8 @@ def check_frames(
             result.violation_examples.append(f"{msg.timestamp:.4f} 0x{fid:03X}: undecodable")
             continue
         stamps = times[fid]
-        periods = limits.periods_between(stamps[-1] - stamps[-2]) if len(stamps) > 1 else 1
-        reason = limits.check_command_frame(raw, last_raw.get(fid), periods)
+        gap = limits.periods_between(stamps[-1] - stamps[-2]) if len(stamps) > 1 else 1
+        reason = limits.check_command_frame(raw, last_raw.get(fid), gap)
         if reason is not None:
             result.magnitude_or_rate_violations += 1
             result.violation_examples.append(f"{msg.timestamp:.4f} 0x{fid:03X}: {reason}")

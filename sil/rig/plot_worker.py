@@ -115,6 +115,7 @@ class PlotWorker:
             err = self._conn.recv()
         except (EOFError, OSError):
             return self._gone()
+        assert self._proc is not None  # set with the connection
         self._proc.join()
         if err is None and self._proc.exitcode != 0:
             err = f"plot worker exit code {self._proc.exitcode}"

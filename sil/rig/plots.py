@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import Path
+from typing import cast
 
 import matplotlib
 
@@ -101,7 +102,7 @@ def plot_path(maneuver: Maneuver, traces: Traces, out_png: str | Path,
         sharex=True, gridspec_kw={"height_ratios": [2, 1]} if has_path else None,
     )
     ax = axes[0, 0]
-    if has_path:
+    if isinstance(ref, PathReference):
         ax.plot(ref.x_m, ref.y_m, "k--", lw=1.0, label="reference", zorder=5)
     for x0, x1, ylo, yhi in maneuver.lanes:
         ax.plot([x0, x1], [ylo, ylo], color="0.55", lw=0.8)
@@ -115,7 +116,7 @@ def plot_path(maneuver: Maneuver, traces: Traces, out_png: str | Path,
     ax.set_title(f"{maneuver.name}: path")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    if has_path:
+    if isinstance(ref, PathReference):
         xs = [tr["x_m"] for tr in traces.values()]
         if xs:
             lo = min(float(np.nanmin(x)) for x in xs)
@@ -308,7 +309,7 @@ def plot_commands(trace: Trace, out_png: str | Path, title: str = "") -> Path:
             (ax_t, "torque", f"torque_cmd_nm_{w}", f"torque_true_nm_{w}", 1.0),
             (ax_s, "steer", f"steer_cmd_rad_{w}", f"steer_true_rad_{w}", 180.0 / math.pi),
         ):
-            share = chatter.get(f"{kind}_{w}")
+            share = cast(float | None, chatter.get(f"{kind}_{w}"))
             label = f"{w} cmd, chatter {100.0 * share:.1f} %" if share is not None else w
             ax.plot(t, _col(trace, col) * scale, color=colour, lw=1.0, label=label)
             ax.plot(t, _col(trace, true_col) * scale, color=colour, lw=0.8, ls="--", alpha=0.6)
@@ -318,7 +319,7 @@ def plot_commands(trace: Trace, out_png: str | Path, title: str = "") -> Path:
     for ax in (ax_t, ax_s):
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8, ncol=2)
-    worst = chatter.get("worst")
+    worst = cast(float | None, chatter.get("worst"))
     head = f"commands (limiter output); worst chatter {100.0 * worst:.1f} % " \
         f"({chatter.get('worst_signal')})" if worst is not None else "commands"
     fig.suptitle(f"{title}  {head}" if title else head)

@@ -248,9 +248,9 @@ def run_processes(
                     frames += 1
                     status_rx.feed(msg)
                 for fault in plan.kills:
-                    proc = plant if fault.process == "plant" else ecu
+                    victim = plant if fault.process == "plant" else ecu
                     if fault.process not in killed and now - t_start >= fault.t_s:
-                        proc.kill()
+                        victim.kill()
                         killed[fault.process] = now - t_start
                 if progress is not None and now - last_progress > 0.25 and now < end:
                     last_progress = now
@@ -262,9 +262,9 @@ def run_processes(
         if foreign_bus is not None:
             foreign_bus.shutdown()
         terminated = []
-        for name, proc in (("plant", plant), ("ecu", ecu)):
-            if proc is not None and proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)
+        for name, child in (("plant", plant), ("ecu", ecu)):
+            if child is not None and child.poll() is None:
+                child.send_signal(signal.SIGTERM)
                 terminated.append(name)
         rcs: dict[str, int | None] = {}
         stop_end = time.monotonic() + STOP_GRACE_S

@@ -27,6 +27,7 @@ import pickle
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from dbc.validate import InputError
 from sil.scenario import maneuvers
@@ -179,7 +180,7 @@ def _unlink(path: Path) -> bool:
     return True
 
 
-def build(name: str, **kwargs: float | int | str) -> Maneuver:
+def build(name: str, **kwargs: Any) -> Maneuver:
     """``maneuvers.build(name, **kwargs)``, from the disk cache when it holds the same build."""
     limit = max_bytes()
     path = entry_path(name, **kwargs)

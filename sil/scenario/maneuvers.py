@@ -328,7 +328,8 @@ def build_dlc(
             def clearance(e: float, i: int = i) -> float:
                 trial = list(ext)
                 trial[i] = e
-                return _footprint_clearance(make(tuple(trial)), x_start, x_end, lanes, *dims)
+                return _footprint_clearance(make((trial[0], trial[1])), x_start, x_end, lanes,
+                                            *dims)
 
             if clearance(0.0) < clearance_m:
                 raise ValueError(

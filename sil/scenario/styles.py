@@ -9,6 +9,7 @@ same grey. Keys are the study's variant names; ``baseline`` is the shared baseli
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -18,7 +19,7 @@ class Style:
     color: str
     linestyle: str = "-"
 
-    def kw(self) -> dict[str, str]:
+    def kw(self) -> dict[str, Any]:
         """As keyword arguments of ``Axes.plot``."""
         return {"color": self.color, "linestyle": self.linestyle}
 

@@ -130,7 +130,7 @@ class AnswerSection(ReportBase):
                                               for c in by["confirmed"]) + ".")
         rows = []
         for c in by["contradicted"]:
-            ours = c["ours"].get(speed_key(TABLE_SPEED_KMH)) or next(iter(c["ours"].values()),
+            ours: dict = c["ours"].get(speed_key(TABLE_SPEED_KMH)) or next(iter(c["ours"].values()),
                                                                      {})
             txt = ", ".join(f"{k} {x if isinstance(x, str) else fmt(x, 3)}"
                             for k, x in ours.items())

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,8 @@ UNSTABLE_SIDESLIP_DEG = 10.0
 
 def save_npz(trace: Trace, path: Path) -> None:
     """Store a trace as a compressed .npz of its columns (much faster to read than CSV)."""
-    np.savez_compressed(path, **{name: trace[name] for name in trace.columns})
+    columns: dict[str, Any] = {name: trace[name] for name in trace.columns}
+    np.savez_compressed(path, **columns)
 
 
 def load_trace(run_dir: Path) -> Trace:

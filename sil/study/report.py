@@ -123,7 +123,7 @@ class Report(AnswerSection, GroupSections):
         self.add()
         rows = []
 
-        def row(what: str, paper: str, fn: Callable[[str], float | None], digits: int = 2,
+        def row(what: str, paper: str, fn: Callable[..., float | None], digits: int = 2,
                 unit: str = "", ref: str = "-") -> None:
             rows.append([what, paper, ref] + [fmt(fn(v), digits, unit) for v in V])
 

@@ -34,6 +34,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 from sil.batch.keys import cache_key, code_version
 from sil.rig.config import RunConfig
@@ -122,7 +123,7 @@ class StudyRun:
 def group_config(group: str, variant: str, maneuver: str, vehicle: str,
                  mode: str = "lockstep", speed_kmh: float = TABLE_SPEED_KMH) -> RunConfig:
     """The full RunConfig of one study cell (baseline of the group plus the variant's changes)."""
-    base = dict(COMBINED_BASELINE if group == "combined" else SINGLE_BASELINE)
+    base: dict[str, Any] = dict(COMBINED_BASELINE if group == "combined" else SINGLE_BASELINE)
     if group == "combined":
         base.update(load="ltrpz", steering="ff", constraint="afv")
     base.update(GROUPS[group][variant])
@@ -303,7 +304,7 @@ def run_study(out: Path, vehicle: str = "default", quick: bool = False, force: b
             renderer.pool.shutdown(wait=False, cancel_futures=True)
     t_figs = time.perf_counter() - t0
     runs = [_entry(cell, records[cache_key(cell.cfg, version)]) for cell in cells]
-    results = {
+    results: dict[str, Any] = {
         "study": "paper",
         "quick": quick,
         "mode": mode,

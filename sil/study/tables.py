@@ -70,7 +70,8 @@ def identical_runs(results: dict, vehicle: str, cells: list[tuple[str, str, str]
     """Whether the runs of ``cells`` gave exactly the same outcome (every identity key and
     every study extra equal): the factor between them did not act in this setup."""
     runs = [find_run(results, vehicle, g, v, m, speed_kmh) for g, v, m in cells]
-    if len(runs) < 2 or any(r is None or "summary" not in r for r in runs):
+    found = [r for r in runs if r is not None and "summary" in r]
+    if len(runs) < 2 or len(found) != len(runs):
         return False
 
     def outcome(run: dict) -> tuple:
@@ -79,8 +80,8 @@ def identical_runs(results: dict, vehicle: str, cells: list[tuple[str, str, str]
                  if isinstance(v, int | float)}
         return tuple(s.get(k) for k in IDENTITY_KEYS) + tuple(sorted(extra.items()))
 
-    first = outcome(runs[0])
-    return all(outcome(r) == first for r in runs[1:])
+    first = outcome(found[0])
+    return all(outcome(r) == first for r in found[1:])
 
 
 def cell_metric(results: dict, vehicle: str, group: str, variant: str, maneuver: str,
