@@ -38,6 +38,9 @@ def _add_cluster_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=ranged(Range(1.0, 1e9), integer=True), metavar="N",
                    help="LocalCluster processes (default: one per core); with --scheduler, "
                         "wait for N workers to join")
+    p.add_argument("--connect-timeout", type=ranged(Range(0.1, 3600.0)), default=30.0,
+                   metavar="S", help="with --scheduler: seconds to reach it and for the workers "
+                                     "to join before giving up (default 30)")
     p.add_argument("--force", action="store_true", help="re-run cached points")
     p.add_argument("--cache", type=Path, default=None,
                    help="cache folder (default: OUT/runs); share it between sweeps and studies")
@@ -99,8 +102,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if problem is not None:
             raise SpecError(f"--out {args.out}: {problem}")
         info = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers,
-                         force=args.force, cache_dir=args.cache, progress=not args.quiet,
-                         plots=not args.no_plots)
+                         connect_timeout_s=args.connect_timeout, force=args.force,
+                         cache_dir=args.cache, progress=not args.quiet, plots=not args.no_plots)
     except (SpecError, EngineError) as exc:
         return _fail("sweep", exc)
     if info["interrupted"]:
@@ -157,7 +160,8 @@ def cmd_envelope(args: argparse.Namespace) -> int:
         if problem is not None:
             raise SpecError(f"--out {out}: {problem}")
         with Engine(args.cache or out / "runs", scheduler=args.scheduler, workers=args.workers,
-                    force=args.force, progress=not args.quiet, desc="sil envelope") as engine:
+                    connect_timeout_s=args.connect_timeout, force=args.force,
+                    progress=not args.quiet, desc="sil envelope") as engine:
             try:
                 results = search.run(engine)
             except KeyboardInterrupt:

@@ -42,7 +42,8 @@ def expected_duration_s(cfg: RunConfig) -> float:
 
 
 def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None,
-              workers: int | None = None, force: bool = False, cache_dir: Path | None = None,
+              workers: int | None = None, connect_timeout_s: float = 30.0,
+              force: bool = False, cache_dir: Path | None = None,
               progress: bool = True, plots: bool = True, runner: str | None = None,
               processes: bool = True) -> dict:
     """Run every point of ``spec`` (cached points are not re-run) and write ``out``:
@@ -57,7 +58,8 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None,
     t0 = time.perf_counter()
     started = datetime.now(UTC).isoformat(timespec="seconds")
     extra: dict[str, Any] = {"runner": runner} if runner else {}
-    with Engine(cache_dir, scheduler=scheduler, workers=workers, force=force,
+    with Engine(cache_dir, scheduler=scheduler, workers=workers,
+                connect_timeout_s=connect_timeout_s, force=force,
                 progress=progress, desc=f"sil sweep {spec.name}", processes=processes,
                 **extra) as engine:
         records: dict[int, dict] = {}

@@ -183,6 +183,17 @@ def test_unreachable_scheduler_is_an_engine_error(tmp_path: Path) -> None:
         eng.add(RunConfig(maneuver="step-yaw", mode="lockstep"))
 
 
+def test_connect_timeout_flag_bounds_the_wait_for_an_unreachable_scheduler(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Oracle: the flag's value reaches the engine, so the one-line error names it."""
+    path = tmp_path / "s.toml"
+    path.write_text('[base]\nmaneuver = "step-yaw"\n[grid]\nspeed = [70]\n')
+    rc = cli.main(["sweep", str(path), "--out", str(tmp_path / "o"), "--quiet",
+                   "--scheduler", f"tcp://127.0.0.1:{_free_port()}", "--connect-timeout", "1.5"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "after 1.5 s" in err[0], err
+
+
 def test_a_point_that_raises_is_a_failed_row(tmp_path: Path) -> None:
     s = spec.parse({"base": {"maneuver": "dlc"},
                     "grid": {"speed": [70, 90], "constraint": ["box", "afv"]}})

@@ -122,7 +122,9 @@ def test_bad_scheduler_is_quoted_as_typed(tmp_path: Path,
     assert "got 'bogus'" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("flags", [["--workers", "0"], ["--scheduler", "nohost"]])
+@pytest.mark.parametrize("flags", [["--workers", "0"], ["--scheduler", "nohost"],
+                                   ["--connect-timeout", "0"], ["--connect-timeout", "nan"],
+                                   ["--connect-timeout", "3600.1"]])
 def test_bad_cluster_flags_exit_2(flags: list[str], tmp_path: Path) -> None:
     with pytest.raises(SystemExit) as exc:
         cli.main(["sweep", str(EXAMPLE), "--out", str(tmp_path), *flags])
