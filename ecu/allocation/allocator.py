@@ -11,7 +11,8 @@ set by more than ``alloc_feas_tol`` in scaled units):
      point of its set until every half-plane holds (for the circle: onto the circle);
   3. ``previous``:  the iterate is not finite: the previous allocation, moved into the
      current set the same way (an interior point if the previous one is not finite either).
-``fallback == "none"`` means piqp solved and its iterate was used as is.
+``fallback == "none"`` means the QP was solved (by its exact interior optimum or by piqp,
+see :mod:`.solver`) and the answer was used as is.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ class AllocationResult:
 
     f: (8,) [fx_fl, fy_fl, fx_fr, fy_fr, fx_rl, fy_rl, fx_rr, fy_rr].
     status: piqp status (1 solved, -1 max iter, -2 primal infeasible, -8 numerics, ...).
-    iterations: piqp iterations, summed over the circle's re-solves.
+    iterations: piqp iterations, summed over the circle's re-solves (0: every solve was the
+        exact interior optimum, piqp not needed).
     fallback: "none" | "iterate" | "projected" | "previous" (see module docstring).
     polygons: (4, K, 2) per-wheel allowed-force polygon vertices in newtons (box, octagon,
         afv), or None (circle). achieved: M f (3,). solves: QP solves this cycle.
