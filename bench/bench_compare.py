@@ -290,7 +290,25 @@ def realtime_figures(maneuver: str, duration_s: float | None) -> dict:
             "overruns": s["overruns"], "missed": s["missed_command_periods"],
             "sim_s": s["duration_s"], "transport": s["transport"],
             "breakdown": {k: v.get("p50") for k, v in parts.items()},
-            "breakdown_p99": {k: v.get("p99") for k, v in parts.items()}}
+            "breakdown_p99": {k: v.get("p99") for k, v in parts.items()},
+            "gc": s.get("ecu_gc") or {}, "overrun_cycles": s.get("ecu_overrun_cycles") or []}
+
+
+def _stall_note(rt: dict) -> str:
+    """The ECU's collector in the deadline window, and how many overruns were the process
+    waiting for a core (compute wall time above twice its CPU time) rather than computing."""
+    gc = rt.get("gc") or {}
+    parts = []
+    if gc:
+        parts.append(f"gc passes in deadline window {gc.get('passes_in_deadline_window')}, "
+                     f"max pause {gc.get('max_pause_ms', math.nan):.2f} ms")
+    recs = rt.get("overrun_cycles") or []
+    if recs:
+        stalled = sum(r["compute_ms"] > 2.0 * r["compute_cpu_ms"] or
+                      r["release_to_compute_ms"] > 2.0 for r in recs)
+        parts.append(f"overruns with the ECU waiting (late start or descheduled compute): "
+                     f"{stalled} of {len(recs)}")
+    return "; ".join(parts)
 
 
 def _breakdown_note(rt: dict) -> str:
@@ -410,7 +428,7 @@ def main(argv: list[str] | None = None) -> int:
     label = f"real-time {rt_man}{f' {rt_dur:g} s' if rt_dur else ''}"
     s2c_note = note
     if rt is not None:
-        note = f"overruns {rt['overruns']}; {rt['transport']}"
+        note = f"overruns {rt['overruns']}; {rt['transport']}; {_stall_note(rt)}"
         s2c_note = f"p50 {rt['s2c_p50_ms']:.3f} ms; goal 1 ms; {_breakdown_note(rt)}"
     absolute(f"{label}: ECU step p99", None if rt is None else rt["step_p99_ms"], "ms", 1.0,
              note)
@@ -422,7 +440,7 @@ def main(argv: list[str] | None = None) -> int:
         s2c_note = note
         if soak is not None:
             note = (f"overruns {soak['overruns']}, missed periods {soak['missed']} (goal 0); "
-                    f"{soak['transport']}")
+                    f"{soak['transport']}; {_stall_note(soak)}")
             s2c_note = f"p50 {soak['s2c_p50_ms']:.3f} ms; {_breakdown_note(soak)}"
         absolute(f"{soak_label}: ECU step p99", None if soak is None else soak["step_p99_ms"],
                  "ms", 1.0, note)
