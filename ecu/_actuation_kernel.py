@@ -180,3 +180,19 @@ def capped_slip_angles(
                 fx[i] = fx[i] * k
                 fy[i] = fy[i] * k
     return _slip_kernel(fx, fy, fz, mu, util_table, g_table, cs_per_fz, ca_per_fz)[1]
+
+
+@njit(cache=True)
+def split_lead_target(target: np.ndarray, c: float, a: float, state: np.ndarray,
+                      started: bool, out: np.ndarray) -> None:
+    """``ActuationReference.split_lead_target``: state (4, 2) [slow part r_s, the declared
+    lag's response q to the rest] per wheel, started at (target, 0) unless ``started``."""
+    for i in range(4):
+        if not started:
+            state[i, 0] = target[i]
+            state[i, 1] = 0.0
+        rs = c * state[i, 0] + (1.0 - c) * target[i]
+        q = a * state[i, 1] + (1.0 - a) * (target[i] - rs)
+        state[i, 0] = rs
+        state[i, 1] = q
+        out[i] = rs + q

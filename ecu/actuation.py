@@ -41,7 +41,12 @@ from dbc.types import Commands
 from ecu.calibration import Calibration
 from ecu.numeric import V_MIN_MPS
 
-from ._actuation_kernel import actuator_commands, actuator_commit, capped_slip_angles
+from ._actuation_kernel import (
+    actuator_commands,
+    actuator_commit,
+    capped_slip_angles,
+    split_lead_target,
+)
 
 SlipAngleFn = Callable[[np.ndarray, np.ndarray, float, np.ndarray], np.ndarray]
 
@@ -114,6 +119,9 @@ class ActuationReference:
         self.lim_rate_torque = cal.torque_rate_nm_per_period
         self.observer_gain = cal.actuator_observer_gain
         self.input_taps = max(1, int(cal.compensation_steer_taps))
+        # two-degree-of-freedom split of the steering target (split_lead_target)
+        self.split_steer = (math.exp(-dT / cal.compensation_steer_split_s)
+                            if cal.compensation_steer_split_s > 0.0 else 0.0)
         self.torque_taps = max(1, int(cal.compensation_torque_taps))
         self.inverse_util_max = cal.inverse_util_max
         self.iw_over_r = cal.wheel_inertia_kgm2 / cal.wheel_radius_m
@@ -134,6 +142,7 @@ class ActuationReference:
         self._wheel_vx: list[float] | None = None
         self._hist_steer: list[list[float]] = []
         self._hist_torque: list[list[float]] = []
+        self._split: list[list[float]] | None = None
 
     def _averaged(self, hist: list[list[float]], target: list[float], taps: int
                   ) -> list[float]:
@@ -150,6 +159,35 @@ class ActuationReference:
             del hist[0]
         n = len(hist)
         return [sum(h[i] for h in hist) / n for i in range(4)]
+
+    def split_lead_target(self, target: list[float]) -> list[float]:
+        """The steering target eq. (24) is handed: the slow part of the target in full, the
+        rest as the declared lag alone would follow it (two degrees of freedom).
+
+        ``r_s = c r_s + (1 - c) r`` (c = exp(-dT / compensation_steer_split_s)) is
+        compensated; the remainder ``r - r_s`` drives a model of the declared lag,
+        ``q = a q + (1 - a) (r - r_s)`` (a = exp(-dT / tau_steer)), and eq. (24) aims at
+        ``r_s + q``. From target to actuator this is L_s + L_a (1 - L_s) =
+        (1 + (T_s + tau) s) / ((1 + T_s s)(1 + tau s)): unit gain and no delay to first order
+        at low frequency (what is left is T_s tau times the target's acceleration), while a
+        target move faster than 1 / T_s reaches the command with the gain 1 + tau / T_s
+        instead of eq. (24)'s 10.5 (20 at the Nyquist frequency). c = 0: the target as it is.
+        """
+        c = self.split_steer
+        if c <= 0.0:
+            return target
+        a = self.lag_steer
+        st = self._split
+        if st is None:  # [r_s, q] per wheel: start at the target, nothing left over
+            st = [[target[i], 0.0] for i in range(4)]
+            self._split = st
+        out = [0.0] * 4
+        for i in range(4):
+            rs = c * st[i][0] + (1.0 - c) * target[i]
+            q = a * st[i][1] + (1.0 - a) * (target[i] - rs)
+            st[i][0], st[i][1] = rs, q
+            out[i] = rs + q
+        return out
 
     def wheel_torque(self, fx: np.ndarray, accel_x_mps2: float) -> list[float]:
         """Eq. (4): the torque that gives fx at the road while the wheel spins up with the car."""
@@ -316,6 +354,7 @@ class ActuationReference:
         rt, rs = self.act_rate_torque, self.act_rate_steer
         lt, ls = self.lim_rate_torque, self.lim_rate_steer
         if self.gain_steer > 1.0:  # only a lead filter needs its input's alternation removed
+            steer_act_rad = self.split_lead_target([float(v) for v in steer_act_rad])
             steer_act_rad = self._averaged(self._hist_steer, [float(v) for v in steer_act_rad],
                                            self.input_taps)
         if self.gain_drive > 1.0 or self.gain_brake > 1.0:
@@ -397,6 +436,8 @@ class Actuation(ActuationReference):
         self._flags = np.zeros(3, dtype=np.int64)
         self._hist_s = np.zeros((max(1, self.input_taps), 4))
         self._hist_t = np.zeros((max(1, self.torque_taps), 4))
+        self._split_state = np.zeros((4, 2))
+        self._split_started = False
         self._wheel_vx = None
 
     def window_steer_rad(self, steer_meas_rad: np.ndarray, last_cmd: Commands | None
@@ -438,10 +479,17 @@ class Actuation(ActuationReference):
             last_t, last_s = _as_c4(last_cmd.torque_nm), _as_c4(last_cmd.steer_rad)
         else:
             last_t = last_s = ws
+        steer = _as_c4(steer_act_rad)
+        if self.gain_steer > 1.0 and self.split_steer > 0.0:
+            split = np.empty(4)
+            split_lead_target(steer, self.split_steer, self.lag_steer, self._split_state,
+                              self._split_started, split)
+            self._split_started = True
+            steer = split
         tq = np.empty(4)
         st = np.empty(4)
         actuator_commands(
-            _as_c4(torque_nm), _as_c4(steer_act_rad), _as_c4(torque_meas_nm),
+            _as_c4(torque_nm), steer, _as_c4(torque_meas_nm),
             _as_c4(steer_meas_rad), ws, last_t, last_s, last_cmd is not None,
             self.gain_steer > 1.0 and self.input_taps > 1,
             (self.gain_drive > 1.0 or self.gain_brake > 1.0) and self.torque_taps > 1,

@@ -120,6 +120,10 @@ class Calibration:
     # last (a zero at the Nyquist frequency, half a period of delay; ecu.actuation)
     compensation_steer_taps: int = 1
     compensation_torque_taps: int = 1
+    # s, time constant of the low-pass that splits the steering target before eq. (24):
+    # the slow part is compensated, the rest goes through the declared lag as it would
+    # uncompensated (0: the whole target compensated, the paper's eq. 24; ecu.actuation)
+    compensation_steer_split_s: float = 0.0
     # highest utilisation |f| / (mu Fz_hat) the inverse tire turns into a slip angle
     inverse_util_max: float = 1.0
     # s, first-order low-pass of the wheel-load estimate (ecu.controller; 0: none)

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ecu.actuation import Actuation, compensate, compensation_gain
+from ecu.actuation import Actuation, ActuationReference, compensate, compensation_gain
 from ecu.calibration import Calibration
 from ecu.tire import BrushTire
 
@@ -358,3 +358,88 @@ def test_torque_taps_cancel_the_period_two_content() -> None:
     g = compensation_gain(CAL.tau_drive_s, CAL.period_s)
     assert np.ptp(run(1)[-10:]) / 2 == pytest.approx((2 * g - 1) * 2.0, rel=1e-6)
     assert np.ptp(run(2)[-40:]) < 1e-9
+
+
+def _split_run(cls: type, split_s: float, targets: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Front-left steer commands and the actuator angle after each period for a target
+    sequence: exact declared lag (simulated in closed form), no rate limits, observer gain
+    0, one tap, so that eq. (24) alone would put the actuator on the target one period later."""
+    cal = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=0.0,
+                  compensation_steer_taps=1, compensation_steer_split_s=split_s)
+    act = cls(cal)
+    e = math.exp(-cal.period_s / cal.tau_steer_s)
+    x, cmds, pos = 0.0, [], []
+    for tgt in targets:
+        _, stc = act.commands([0.0] * 4, [tgt] * 4, np.zeros(4), np.full(4, x),
+                              np.full(4, 60.0))
+        act.commit(np.zeros(4), stc)
+        cmds.append(float(stc[0]))
+        x = e * x + (1 - e) * float(stc[0])
+        pos.append(x)
+    return np.array(cmds), np.array(pos)
+
+
+@pytest.mark.parametrize("cls", [Actuation, ActuationReference])
+def test_split_target_step_response_in_closed_form(cls: type) -> None:
+    """Oracle: the split target's step response written out. For a unit step at k = 0 (from
+    rest) the slow part is r_s,k = 1 - c^(k+1), the rest c^(k+1), and the declared lag's
+    response to it q_k = (1 - a) c (a^(k+1) - c^(k+1)) / (a - c); eq. (24) on the exact
+    model puts the actuator on r_s + q one period later. Without the split (0 s) the
+    actuator is on the step after one period (the paper's one-period inverse)."""
+    dT, tau, ts = CAL.period_s, CAL.tau_steer_s, 0.02
+    a, c = math.exp(-dT / tau), math.exp(-dT / ts)
+    n = 40
+    tgt = [0.0] + [0.01] * n
+    _, pos = _split_run(cls, ts, tgt)
+    k = np.arange(n)
+    want = 1 - c ** (k + 1) + (1 - a) * c * (a ** (k + 1) - c ** (k + 1)) / (a - c)
+    np.testing.assert_allclose(pos[1:] / 0.01, want, rtol=1e-9, atol=1e-12)
+    _, plain = _split_run(cls, 0.0, tgt)
+    np.testing.assert_allclose(plain[1:], 0.01, rtol=1e-12)
+
+
+def test_split_target_follows_a_ramp_without_lag() -> None:
+    """Oracle: on a ramp the slow part lags by c / (1 - c) periods and the declared lag's
+    response to the rest (a constant rho c / (1 - c)) makes it up exactly, so the actuator
+    ends on the ramp one period late, as with eq. (24) alone; a residual lag tau_r instead
+    leaves about tau_r x the rate behind."""
+    rho, n = 1e-3, 250
+    tgt = [rho * k for k in range(n)]
+    _, pos = _split_run(Actuation, 0.02, tgt)
+    assert pos[-1] == pytest.approx(rho * (n - 1), rel=1e-9)
+
+
+def test_split_target_gain_at_the_nyquist_frequency() -> None:
+    """Oracle: the transfer function from target to command, H(z) = (g - (g - 1) / z) T(z)
+    with T = L_s + L_a (1 - L_s), L_s = (1 - c) / (1 - c / z), L_a = (1 - a) / (1 - a / z),
+    at z = -1: a target alternating by +-e gives a command alternating by |H(-1)| e
+    (2 g - 1 = 20 without the split, 5.6 with 20 ms)."""
+    dT, tau, ts, e = CAL.period_s, CAL.tau_steer_s, 0.02, 1e-4
+    a, c = math.exp(-dT / tau), math.exp(-dT / ts)
+    g = compensation_gain(tau, dT)
+    ls, la = (1 - c) / (1 + c), (1 - a) / (1 + a)
+    h = (2 * g - 1) * (ls + la * (1 - ls))
+    tgt = [0.01 + e * (-1) ** k for k in range(400)]
+    cmds, _ = _split_run(Actuation, ts, tgt)
+    assert np.ptp(cmds[-10:]) / 2 == pytest.approx(h * e, rel=1e-6)
+    cmds, _ = _split_run(Actuation, 0.0, tgt)
+    assert np.ptp(cmds[-10:]) / 2 == pytest.approx((2 * g - 1) * e, rel=1e-6)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_n_period_inverse_is_a_residual_lag(n: int) -> None:
+    """Oracle: the constant command that takes a first-order lag from x to r in N periods,
+    u = x + (r - x) / (1 - a^N) (a = exp(-dT / tau)), applied afresh each period (receding
+    horizon), is the residual lag tau_r with 1 - exp(-dT / tau_r) = (1 - a) / (1 - a^N);
+    N = 1 is eq. (24). Checked by simulating the N periods and against compensation_gain."""
+    dT, tau = CAL.period_s, CAL.tau_steer_s
+    a = math.exp(-dT / tau)
+    g_n = 1.0 / (1.0 - a ** n)
+    x, r = 0.1, 1.0
+    u = x + g_n * (r - x)
+    xs = x
+    for _ in range(n):
+        xs = a * xs + (1 - a) * u
+    assert xs == pytest.approx(r, rel=1e-12)
+    tau_r = -dT / math.log(1.0 - (1.0 - a) / (1.0 - a ** n)) if n > 1 else 0.0
+    assert compensation_gain(tau, dT, tau_r) == pytest.approx(g_n, rel=1e-12)

@@ -23,9 +23,11 @@ CAL = Calibration.load("default")
 @pytest.mark.parametrize("compensate", [True, False])
 @pytest.mark.parametrize("steering", ["ff", "normal"])
 @pytest.mark.parametrize("taps", [1, 2, 3])
+@pytest.mark.parametrize("split_s", [0.0, 0.04])
 def test_compiled_actuation_equals_the_reference(compensate: bool, steering: str,
-                                                 taps: int) -> None:
-    cal = replace(CAL, compensation_steer_taps=taps, compensation_torque_taps=taps)
+                                                 taps: int, split_s: float) -> None:
+    cal = replace(CAL, compensation_steer_taps=taps, compensation_torque_taps=taps,
+                  compensation_steer_split_s=split_s)
     fast = Actuation(cal, steering=steering, compensate_dynamics=compensate)
     ref = ActuationReference(cal, steering=steering, compensate_dynamics=compensate)
     rng = np.random.default_rng(taps + 10 * compensate)
