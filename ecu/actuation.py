@@ -28,6 +28,10 @@
   a 0.1-0.2 deg ripple (docs/control.md). The reachable target is clipped to the declared
   actuator rate over one period, and the command to the limiter's window around the last
   command, so the compensation never asks for what the limiter will refuse.
+- Two-degree-of-freedom steering target (``compensation_steer_split_s``): eq. (24) leads
+  only the target's low-passed part; the rest is handed on as the declared lag alone would
+  follow it (``split_lead_target``). No delay to first order, and the one-period inverse's
+  gain of 10.5 no longer applies to target moves faster than the low-pass.
 """
 
 from __future__ import annotations

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -231,7 +232,8 @@ def test_steer_taps_cancel_the_period_two_content_of_the_target() -> None:
     target alternating by +-e around c alternates the command by (2 g - 1) e; the mean of
     two successive targets is c for every k, so with two taps the command settles without
     a reversal."""
-    base = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=0.0)
+    base = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=0.0,
+                   compensation_steer_split_s=0.0)
     g = compensation_gain(base.tau_steer_s, base.period_s)
     e, c = 1e-4, 0.01
     tgt = [c] * 5 + [c + e * (-1) ** k for k in range(60)]
@@ -245,7 +247,7 @@ def test_steer_taps_delay_a_ramp_by_half_a_period() -> None:
     """Oracle: the two-tap mean of a ramp r k is r (k - 1/2); eq. (24) on the exact model
     then puts the actuator on that delayed ramp one period later."""
     cal = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=0.0,
-                  compensation_steer_taps=2)
+                  compensation_steer_taps=2, compensation_steer_split_s=0.0)
     act = Actuation(cal)
     e = math.exp(-cal.period_s / cal.tau_steer_s)
     rate, x = 1e-3, 0.0
@@ -443,3 +445,18 @@ def test_n_period_inverse_is_a_residual_lag(n: int) -> None:
     assert xs == pytest.approx(r, rel=1e-12)
     tau_r = -dT / math.log(1.0 - (1.0 - a) / (1.0 - a ** n)) if n > 1 else 0.0
     assert compensation_gain(tau, dT, tau_r) == pytest.approx(g_n, rel=1e-12)
+
+
+@pytest.mark.parametrize("preset", ["default", "paper"])
+def test_shipped_split_is_one_period_and_absent_key_means_none(preset: str,
+                                                               tmp_path: Path) -> None:
+    """The rule that picks the split: one control period. A calibration written without the
+    key keeps the whole target led (0 s: eq. 24 as before)."""
+    cal = Calibration.load(preset)
+    assert cal.compensation_steer_split_s == cal.period_s
+    src = (Path(__file__).parents[2] / "ecu" / "calibration" / f"{preset}.toml").read_text()
+    lines = [ln for ln in src.splitlines(keepends=True)
+             if not ln.startswith("compensation_steer_split_s")]
+    path = tmp_path / f"{preset}_nosplit.toml"
+    path.write_text("".join(lines))
+    assert Calibration.load(path).compensation_steer_split_s == 0.0
