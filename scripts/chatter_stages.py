@@ -5,13 +5,14 @@
 
 Runs the maneuver in lockstep (shipped calibration unless ``--set`` overrides a field) and
 logs per period: the motion demand, the load estimate, the allocation f, the inverse tire's
-slip angle, the eq. (35) target, the steering target handed to eq. (24), the actuator
-model's state, the eq. (24) output and the limiter's output; the eq. (4) torque before and
-after the slip limiter and eq. (24). It prints, per stage, the share of periods whose first
-difference reverses with both steps above the chatter thresholds (steer 0.05 deg, torque
-5 N m, forces 5 N m / r, demand 50 N / 50 N m), and per window the period-2 amplitude
-``rms(x_k - (x_(k-1) + x_(k+1)) / 2)`` and the reversals of the commands. The logging wraps
-``Controller.step`` and ``Actuation.commands`` of this process only (diagnostic tool).
+slip angle, the eq. (35) target, the steering target handed to eq. (24) and its
+two-degree-of-freedom split, the actuator model's state, the eq. (24) output and the
+limiter's output; the eq. (4) torque before and after the slip limiter and eq. (24). It
+prints, per stage, the share of periods whose first difference reverses with both steps
+above the chatter thresholds (steer 0.05 deg, torque 5 N m, forces 5 N m / r, demand 50 N /
+50 N m), and per window the period-2 amplitude ``rms(x_k - (x_(k-1) + x_(k+1)) / 2)`` and
+the reversals of the commands. The logging wraps ``Controller.step`` and
+``Actuation.commands`` of this process only (diagnostic tool).
 """
 
 from __future__ import annotations
@@ -67,6 +68,9 @@ def _instrument() -> None:
                           wheel_speed, last_cmd)
         _rec("tq_24", tq)
         _rec("st_24", st)
+        # the two-degree-of-freedom target eq. (24) aimed at (r_s + q), or the input as is
+        _rec("st_split", self._split_state.sum(axis=1) if self._split_started
+             else steer_act_rad)
         _rec("s_o", self._est[1].copy() if self._flags[0] else steer_meas)
         return tq, st
 
@@ -129,10 +133,10 @@ def main() -> None:
     r = calibration.Calibration.load(cfg.ecu_calibration().name).wheel_radius_m
     steer_thr, tq_thr = math.radians(0.05), 5.0
     print("reversal share per stage, % (steer: slip angle, eq. 35 target, eq. 24 input, "
-          "actuator model, eq. 24 output, limiter)")
+          "its two-degree-of-freedom split, actuator model, eq. 24 output, limiter)")
     for i, w in enumerate(WHEELS):
         row = [f"{k} {100 * chatter_share(L[k][:, i], steer_thr):5.1f}"
-               for k in ("alpha", "road", "st_in", "s_o", "st_24", "cmd_s")]
+               for k in ("alpha", "road", "st_in", "st_split", "s_o", "st_24", "cmd_s")]
         print(f"  steer {w}: " + " | ".join(row))
     for i, w in enumerate(WHEELS):
         row = [f"fx*r {100 * chatter_share(L['f'][:, 2 * i] * r, tq_thr):5.1f}"]
