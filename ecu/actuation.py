@@ -30,8 +30,8 @@
   command, so the compensation never asks for what the limiter will refuse.
 - Two-degree-of-freedom steering target (``compensation_steer_split_s``): eq. (24) leads
   only the target's low-passed part; the rest is handed on as the declared lag alone would
-  follow it (``split_lead_target``). No delay to first order, and the one-period inverse's
-  gain of 10.5 no longer applies to target moves faster than the low-pass.
+  follow it (``split_lead_target``). No delay to first order, and less of the one-period
+  inverse's gain (up to 20) on what the target does from one period to the next.
 """
 
 from __future__ import annotations
@@ -173,9 +173,9 @@ class ActuationReference:
         ``q = a q + (1 - a) (r - r_s)`` (a = exp(-dT / tau_steer)), and eq. (24) aims at
         ``r_s + q``. From target to actuator this is L_s + L_a (1 - L_s) =
         (1 + (T_s + tau) s) / ((1 + T_s s)(1 + tau s)): unit gain and no delay to first order
-        at low frequency (what is left is T_s tau times the target's acceleration), while a
-        target move faster than 1 / T_s reaches the command with the gain 1 + tau / T_s
-        instead of eq. (24)'s 10.5 (20 at the Nyquist frequency). c = 0: the target as it is.
+        at low frequency (what is left is T_s tau times the target's acceleration), while the
+        command's gain on target moves near the Nyquist frequency is cut (10 ms: 14.2 -> 8.9
+        at 25 Hz, 20 -> 9.8 at 50 Hz; docs/control.md). c = 0: the target as it is.
         """
         c = self.split_steer
         if c <= 0.0:
