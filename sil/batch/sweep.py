@@ -7,6 +7,7 @@ import json
 import time
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 from sil.batch import table
 from sil.batch.engine import Engine, json_safe, machine_info
@@ -41,7 +42,8 @@ def expected_duration_s(cfg: RunConfig) -> float:
 
 
 def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None,
-              workers: int | None = None, force: bool = False, cache_dir: Path | None = None,
+              workers: int | None = None, connect_timeout_s: float = 30.0,
+              force: bool = False, cache_dir: Path | None = None,
               progress: bool = True, plots: bool = True, runner: str | None = None,
               processes: bool = True) -> dict:
     """Run every point of ``spec`` (cached points are not re-run) and write ``out``:
@@ -55,8 +57,9 @@ def run_sweep(spec: SweepSpec, out: Path, *, scheduler: str | None = None,
     cache_dir = cache_dir or out / "runs"
     t0 = time.perf_counter()
     started = datetime.now(UTC).isoformat(timespec="seconds")
-    extra = {"runner": runner} if runner else {}
-    with Engine(cache_dir, scheduler=scheduler, workers=workers, force=force,
+    extra: dict[str, Any] = {"runner": runner} if runner else {}
+    with Engine(cache_dir, scheduler=scheduler, workers=workers,
+                connect_timeout_s=connect_timeout_s, force=force,
                 progress=progress, desc=f"sil sweep {spec.name}", processes=processes,
                 **extra) as engine:
         records: dict[int, dict] = {}
