@@ -47,12 +47,12 @@ import numpy as np
 from dbc.e2e import (  # COUNTER_INVALID and the CRC table: used by the compiled functions
     COUNTER_INVALID,  # noqa: F401
     COUNTER_MODULO,
-    CRC_STEP,  # noqa: F401
-    CRC_XOR_OUT,  # noqa: F401
+    CRC_STEP,
+    CRC_XOR_OUT,
     crc8_from_register,
     data_id_register,
 )
-from dbc.types import Commands, EcuMode, EcuStatus, Sensors
+from dbc.types import Commands, EcuMode, EcuStatus, Sensors, sensors_from_vector
 
 DBC_PATH = Path(__file__).with_name("vehicle.dbc")
 
@@ -451,6 +451,7 @@ class SensorEncoder(_Encoder):
         self._tick = 0
         self._schedule = tuple((k, s.period_ticks, s.phase_ticks, self._encoders[k])
                                for k, s in enumerate(self._specs))
+        self._vector_tables: _SensorVectorTables | None = None
 
     def encode(self, value: Sensors, force_all: bool = False) -> list[can.Message]:
         """Frames due this period, in DBC order."""
@@ -466,6 +467,117 @@ class SensorEncoder(_Encoder):
                 counters[k] = (c + 1) % COUNTER_MODULO
                 out.append(enc(value, c))
         return out
+
+    def encode_vector(self, values: np.ndarray, force_all: bool = False) -> list[can.Message]:
+        """``encode`` of the ``Sensors`` whose flat vector (``dbc.types``) is ``values``:
+        the same frames, counters and errors, built by one compiled call for the whole
+        period (tested equal)."""
+        tables = self._vector_tables
+        if tables is None:
+            tables = self._vector_tables = _SensorVectorTables(self._specs)
+        t = self._tick
+        due, due_idx = tables.all if force_all or t == 0 else tables.due_at(t)
+        counters = self._counters
+        ctr = tables.counters[: len(due)]
+        for j, k in enumerate(due):
+            ctr[j] = counters[k]
+        out = tables.out
+        bad = tables.encode(values, due_idx, ctr, out)
+        if bad >= 0:  # a non-finite value: the generated builders raise as encode does
+            self.encode(sensors_from_vector(values), force_all)
+            raise AssertionError("encode accepted values encode_vector refused")
+        self._tick = t + 1
+        buf = out.tobytes()
+        lengths = tables.lengths
+        frames = []
+        for j, k in enumerate(due):
+            c = counters[k]
+            counters[k] = (c + 1) % COUNTER_MODULO
+            n = lengths[k]
+            frames.append(_data_frame(tables.frame_ids[k], bytearray(buf[8 * j : 8 * j + n]), n))
+        return frames
+
+
+def _data_frame_reference(frame_id: int, data: bytearray, dlc: int) -> can.Message:
+    return can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, dlc=dlc)
+
+
+def _data_frame_slots(frame_id: int, data: bytearray, dlc: int) -> can.Message:
+    """``_data_frame_reference`` with the message's slots stored directly (tested equal)."""
+    m = _new_object(_Message)
+    m.timestamp = 0.0
+    m.arbitration_id = frame_id
+    m.is_extended_id = False
+    m.is_remote_frame = False
+    m.is_error_frame = False
+    m.channel = None
+    m.is_fd = False
+    m.is_rx = True
+    m.bitrate_switch = False
+    m.error_state_indicator = False
+    m.data = data
+    m.dlc = dlc
+    return m
+
+
+_data_frame = _data_frame_slots if MESSAGE_SLOTS_KNOWN else _data_frame_reference
+
+
+class _SensorVectorTables:
+    """The sensor messages as the compiled vector encoder's tables, and its schedule:
+    which messages are due at each tick of the encoder's cycle."""
+
+    def __init__(self, specs: tuple[FrameSpec, ...]) -> None:
+        from dbc import _kernels as K  # noqa: N812
+        from dbc.types import sensor_channel
+
+        sig_i, sig_f, msg = [], [], []
+        for spec in specs:
+            begin = len(sig_i)
+            for sig in spec.signals:
+                wrap = _WRAP_FIELDS.get(sig.field)
+                if wrap is not None and not isinstance(wrap, float):
+                    raise ValueError(f"{sig.name}: an integer wrap has no vector form")
+                row = [0] * 7
+                row[K.SIG_CHANNEL] = sensor_channel(sig.field, sig.index)
+                row[K.SIG_RAW_MIN], row[K.SIG_RAW_MAX] = sig.raw_min, sig.raw_max
+                row[K.SIG_DEGREES] = int(sig.degrees)
+                row[K.SIG_START], row[K.SIG_LENGTH] = sig.start, sig.length
+                row[K.SIG_WRAP] = int(wrap is not None)
+                sig_i.append(row)
+                sig_f.append([float(sig.scale), float(sig.offset)])
+            msg.append([begin, len(sig_i), spec.length, spec.crc_register])
+            if spec.length > K.FRAME_BYTES or any(s.start + s.length > 64 for s in spec.signals):
+                raise ValueError(f"{spec.name}: not a classic 8-byte frame")
+        wraps = {w for w in _WRAP_FIELDS.values() if isinstance(w, float)}
+        self._wrap = wraps.pop() if wraps else 1.0
+        self._sig_i = np.array(sig_i, dtype=np.int64)
+        self._sig_f = np.array(sig_f, dtype=np.float64)
+        self._msg = np.array(msg, dtype=np.int64)
+        self._crc_step = np.array(CRC_STEP, dtype=np.int64)
+        self._kernel = K.encode_frames
+        self.lengths = tuple(s.length for s in specs)
+        self.frame_ids = tuple(s.frame_id for s in specs)
+        n = len(specs)
+        self.out = np.zeros((n, K.FRAME_BYTES), dtype=np.uint8)
+        self.counters = np.zeros(n, dtype=np.int64)
+        every = tuple(range(n))
+        self.all = (every, np.array(every, dtype=np.int64))
+        self._cycle = math.lcm(*(s.period_ticks for s in specs))
+        self._due = []
+        for t in range(self._cycle):
+            ks = tuple(k for k, s in enumerate(specs) if t % s.period_ticks == s.phase_ticks)
+            self._due.append((ks, np.array(ks, dtype=np.int64)))
+        self._crc_xor_out = int(CRC_XOR_OUT)
+
+    def due_at(self, tick: int) -> tuple[tuple[int, ...], np.ndarray]:
+        """Messages due at ``tick`` (after the first), as ``SensorEncoder.encode`` sends them."""
+        return self._due[tick % self._cycle]
+
+    def encode(self, values: np.ndarray, due: np.ndarray, counters: np.ndarray,
+               out: np.ndarray) -> int:
+        return self._kernel(values, due, counters, self._sig_i, self._sig_f, self._msg,
+                            self._crc_step, self._crc_xor_out, _DEG_PER_RAD, self._wrap, out)
 
 
 class CommandEncoder(_Encoder):

@@ -62,6 +62,9 @@ class PlantCore:
         self.plant = plant
         self.intake = CommandIntake(timeout_s=command_timeout_s, clock=clock)
         self.encoder = dbc.SensorEncoder()
+        # the plant's flat sensor vector when it has one (the native plant: one compiled
+        # path from state to frames), else its Sensors (an FMU)
+        self._sensor_vector = getattr(plant, "sensor_vector", None)
         self.on_row = on_row
         self.frames_encoded = 0
 
@@ -100,7 +103,11 @@ class PlantCore:
 
     def publish(self, t_mono_s: float) -> list[can.Message]:
         """The sensor frames of the current state; records the truth row of this instant."""
-        frames = self.encoder.encode(self.plant.sensors())
+        vector = self._sensor_vector
+        if vector is not None:
+            frames = self.encoder.encode_vector(vector())
+        else:
+            frames = self.encoder.encode(self.plant.sensors())
         self.frames_encoded += len(frames)
         if self.on_row is not None:
             row: dict = {"t_mono_s": t_mono_s, "t_s": self.plant.t,

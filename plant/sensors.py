@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from dbc.types import Sensors
+from dbc.types import Sensors, sensor_channel
 
 GRAVITY_MPS2 = 9.81
 MODES = ("ideal", "realistic")
@@ -71,6 +71,16 @@ _I_ROLL, _I_PITCH = _SCALARS.index("roll_rad"), _SCALARS.index("pitch_rad")
 _I_AX, _I_AY = _SCALARS.index("ax_mps2"), _SCALARS.index("ay_mps2")
 _I_HEADING = _SCALARS.index("heading_rad")
 _I_VX, _I_VY = _SCALARS.index("vx_mps"), _SCALARS.index("vy_mps")
+
+
+# where the model's channels (_SCALARS, _ARRAYS) and the wheel speeds sit in the flat
+# Sensors vector of dbc.types
+_MODEL_CHANNELS = np.array(
+    [sensor_channel(f) for f in _SCALARS] + [sensor_channel(f, w) for f in _ARRAYS
+                                             for w in range(4)], dtype=np.int64)
+_WHEEL_SPEED = slice(sensor_channel("wheel_speed_rad_s", 0),
+                     sensor_channel("wheel_speed_rad_s", 3) + 1)
+_NORMALS_PER_BLOCK = 128  # measurements' worth of normals drawn at once
 
 
 class SensorConfigError(ValueError):
@@ -351,6 +361,8 @@ class SensorModel:
         self._tooth_error = ws.tooth_pitch_error_sigma_rad * self._rng.standard_normal(
             (4, ws.teeth))
         self._errs = self._tooth_error.tolist()  # per wheel, per tooth [rad]
+        self._block = np.empty(0)  # normals drawn ahead (see _normals)
+        self._block_pos = 0
         self._t_last: float | None = None
         # per wheel (arrays the encoder kernel updates in place): accumulated angle,
         # starting half a pitch past edge 0; last true speed; reported speed; last edge
@@ -373,7 +385,7 @@ class SensorModel:
             self._phi = np.exp(-dt / self._tau)
             self._q = self._drift_sigma * np.sqrt(1.0 - self._phi * self._phi)
             self._dt_cached = dt
-        n = self._rng.standard_normal(2 * _N)
+        n = self._normals()
         t = truth
         y_true = np.empty(_N)  # the truth in the channel order of _SCALARS, _ARRAYS
         y_true[:13] = (t.ax_mps2, t.ay_mps2, t.az_mps2, t.yaw_rate_rad_s, t.roll_rate_rad_s,
@@ -395,6 +407,37 @@ class SensorModel:
             susp_travel_m=y[13:17], steer_rad=y[17:21], torque_nm=y[21:25],
             wheel_load_n=y[25:29], wheel_speed_rad_s=omega,
         )
+
+    def measure_vector(self, t_s: float, truth: np.ndarray, out: np.ndarray) -> None:
+        """``measure`` on flat vectors (``dbc.types`` channel order): the measured frame of
+        the true values ``truth`` into ``out`` (the same values and draws; tested equal)."""
+        dt = 0.0 if self._t_last is None else round(t_s - self._t_last, 12)
+        if dt < 0.0:
+            raise ValueError(f"sensor time went backwards: {t_s} after {self._t_last}")
+        if dt != self._dt_cached:
+            self._phi = np.exp(-dt / self._tau)
+            self._q = self._drift_sigma * np.sqrt(1.0 - self._phi * self._phi)
+            self._dt_cached = dt
+        n = self._normals()
+        perm = _MODEL_CHANNELS
+        y = _analogue(truth[perm], n, self._bias, self._drift, self._phi, self._q, self._white,
+                      self._quantised, self._res_safe, dt > 0.0)
+        out[perm] = y
+        out[_WHEEL_SPEED] = self._wheel_speeds(t_s, dt, truth[_WHEEL_SPEED])
+        self._t_last = t_s
+
+    def _normals(self) -> np.ndarray:
+        """The next 2 x _N standard normals of the run's generator (drift, then white).
+
+        Drawn ahead in blocks: a Generator's normals are a stream, so a block of B draws
+        of 2 _N holds the values of B draws one at a time (tested), for one call per block.
+        """
+        i = self._block_pos
+        if i >= self._block.size:
+            self._block = self._rng.standard_normal(_NORMALS_PER_BLOCK * 2 * _N)
+            i = 0
+        self._block_pos = i + 2 * _N
+        return self._block[i : i + 2 * _N]
 
     # ---- wheel-speed sensor and its evaluation in the ECU ----
     def _stamp(self, t: float) -> float:

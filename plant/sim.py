@@ -6,8 +6,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from dbc.types import Sensors
+from dbc.types import N_SENSOR_CHANNELS, Sensors, sensor_channel, sensors_from_vector
 from plant import layout as L  # noqa: N812
 from plant.actuators import MODE_FLAGS
 from plant.model import run
@@ -89,7 +90,9 @@ class Plant:
         self.seed = int(seed)
         self._sensor_model = (SensorModel(params.sensor_spec, self.seed)
                               if sensors == "realistic" and params.sensor_spec else None)
-        self._sensor_cache: tuple[int, Sensors] | None = None
+        self._vector = np.zeros(N_SENSOR_CHANNELS)  # sensor_vector() at step _vector_steps
+        self._true_vector = np.zeros(N_SENSOR_CHANNELS)
+        self._vector_steps = -1
         self.params = params
         self.dt = float(dt)
         self.mu = float(mu)
@@ -231,10 +234,25 @@ class Plant:
         """
         if self._sensor_model is None:
             return self.true_sensors()
-        if self._sensor_cache is None or self._sensor_cache[0] != self._steps:
-            self._sensor_cache = (self._steps,
-                                  self._sensor_model.measure(self.t, self.true_sensors()))
-        return _copy_sensors(self._sensor_cache[1])
+        return sensors_from_vector(self.sensor_vector())
+
+    def sensor_vector(self) -> np.ndarray:
+        """``sensors()`` as the flat vector of ``dbc.types`` (the sensor encoder's input),
+        computed once per plant time like ``sensors()`` (the two share the measurement).
+
+        The array is the plant's own and is overwritten after the next ``advance``: read
+        it, do not keep it.
+        """
+        if self._vector_steps != self._steps:
+            if self._sensor_model is None:
+                _true_sensor_vector(self._s, self._o, self._corner_x, self._corner_y,
+                                    self._vector)
+            else:
+                _true_sensor_vector(self._s, self._o, self._corner_x, self._corner_y,
+                                    self._true_vector)
+                self._sensor_model.measure_vector(self.t, self._true_vector, self._vector)
+            self._vector_steps = self._steps
+        return self._vector
 
     def truth(self) -> dict[str, float | np.ndarray]:
         """Ground truth for logging: every state and per-wheel force, slip and load."""
@@ -245,6 +263,45 @@ class Plant:
         d["demand_torque"] = self._dem_t.copy()
         d["demand_steer"] = self._dem_s.copy()
         return d
+
+
+_C_SCALARS = tuple(sensor_channel(f) for f in (
+    "ax_mps2", "ay_mps2", "az_mps2", "yaw_rate_rad_s", "roll_rate_rad_s", "pitch_rate_rad_s",
+    "roll_rad", "pitch_rad", "heading_rad", "vx_mps", "vy_mps", "x_m", "y_m"))
+_C_AX, _C_AY, _C_AZ, _C_R, _C_P, _C_Q, _C_ROLL, _C_PITCH, _C_YAW, _C_VX, _C_VY, _C_X, _C_Y = \
+    _C_SCALARS
+_C_OMEGA = sensor_channel("wheel_speed_rad_s", 0)
+_C_STEER = sensor_channel("steer_rad", 0)
+_C_SUSP = sensor_channel("susp_travel_m", 0)
+_C_TORQUE = sensor_channel("torque_nm", 0)
+_C_FZ = sensor_channel("wheel_load_n", 0)
+
+
+@njit(cache=True)
+def _true_sensor_vector(s: np.ndarray, o: np.ndarray, corner_x: np.ndarray,
+                        corner_y: np.ndarray, out: np.ndarray) -> None:
+    """``Plant.true_sensors`` as the flat vector, from the state and output vectors: the
+    same operations as ``PlantState``'s fields (bit-identical, tested)."""
+    out[_C_AX] = o[L.O_AX]
+    out[_C_AY] = o[L.O_AY]
+    out[_C_AZ] = o[L.O_AZ]
+    out[_C_R] = s[L.YAW_RATE]
+    out[_C_P] = s[L.ROLL_RATE]
+    out[_C_Q] = s[L.PITCH_RATE]
+    out[_C_ROLL] = s[L.ROLL]
+    out[_C_PITCH] = s[L.PITCH]
+    out[_C_YAW] = s[L.YAW]
+    out[_C_VX] = s[L.VX]
+    out[_C_VY] = s[L.VY]
+    out[_C_X] = s[L.X]
+    out[_C_Y] = s[L.Y]
+    for i in range(4):
+        out[_C_OMEGA + i] = s[L.OMEGA + i]
+        out[_C_STEER + i] = s[L.STEER_ACT + i]
+        zb = s[L.HEAVE] + corner_y[i] * s[L.ROLL]
+        out[_C_SUSP + i] = s[L.ZU + i] - (zb - corner_x[i] * s[L.PITCH])
+        out[_C_TORQUE + i] = s[L.MOTOR + i] + s[L.BRAKE + i]
+        out[_C_FZ + i] = o[L.O_FZ + i]
 
 
 def _copy_sensors(s: Sensors) -> Sensors:

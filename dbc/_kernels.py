@@ -1,0 +1,82 @@
+"""Compiled frame building: the sensor frames of one period from a flat value vector.
+
+The numba form of the codec's generated frame builders (``dbc.codec._encoder_source``
+with saturation) for every due message at once: per signal the heading wrap
+(``math.remainder``), the finite check, degrees, scaling, saturation at the raw range,
+half-even rounding, the little-endian packing with the alive counter, then the E2E CRC.
+The same operations in the same order, so the bytes are those of the generated builders
+(tested equal on random and boundary values).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# columns of the signal tables
+SIG_CHANNEL, SIG_RAW_MIN, SIG_RAW_MAX, SIG_DEGREES, SIG_START, SIG_LENGTH, SIG_WRAP = range(7)
+SIG_SCALE, SIG_OFFSET = range(2)
+MSG_SIG_BEGIN, MSG_SIG_END, MSG_LENGTH, MSG_CRC_REGISTER = range(4)
+FRAME_BYTES = 8  # one row of the output per frame (classic CAN)
+
+
+@njit(cache=True)
+def remainder(x: float, y: float) -> float:
+    """IEEE remainder of finite ``x`` by finite, nonzero ``y``: CPython's
+    ``math.remainder`` step by step (exact, so bit-identical)."""
+    absx = abs(x)
+    absy = abs(y)
+    m = np.fmod(absx, absy)
+    c = absy - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:  # half-way: the even multiple
+        r = m - 2.0 * np.fmod(0.5 * (absx - m), absy)
+    return math.copysign(1.0, x) * r
+
+
+@njit(cache=True)
+def encode_frames(values: np.ndarray, due: np.ndarray, counters: np.ndarray,
+                  sig_i: np.ndarray, sig_f: np.ndarray, msg: np.ndarray,
+                  crc_step: np.ndarray, crc_xor_out: int, deg_per_rad: float,
+                  wrap: float, out: np.ndarray) -> int:
+    """Frame ``j`` of message ``due[j]`` with alive counter ``counters[j]`` into
+    ``out[j, :length]``; returns -1, or the first ``j`` whose message has a non-finite
+    value (the caller raises as the generated builder does; ``out`` is then partial)."""
+    for j in range(due.size):
+        k = due[j]
+        word = np.uint64(counters[j]) << np.uint64(8)
+        for s in range(msg[k, MSG_SIG_BEGIN], msg[k, MSG_SIG_END]):
+            v = values[sig_i[s, SIG_CHANNEL]]
+            if sig_i[s, SIG_WRAP]:
+                if not math.isfinite(v):
+                    return j
+                v = remainder(v, wrap)
+            if not math.isfinite(v):
+                return j
+            if sig_i[s, SIG_DEGREES]:
+                v = v * deg_per_rad
+            offset = sig_f[s, SIG_OFFSET]
+            q = v / sig_f[s, SIG_SCALE] if offset == 0.0 else (v - offset) / sig_f[s, SIG_SCALE]
+            lo = sig_i[s, SIG_RAW_MIN]
+            hi = sig_i[s, SIG_RAW_MAX]
+            if q >= hi:
+                r = hi
+            elif q <= lo:
+                r = lo
+            else:
+                r = np.int64(np.rint(q))
+            mask = (np.int64(1) << sig_i[s, SIG_LENGTH]) - 1
+            word |= np.uint64(r & mask) << np.uint64(sig_i[s, SIG_START])
+        n = msg[k, MSG_LENGTH]
+        for b in range(n):
+            out[j, b] = np.uint8((word >> np.uint64(8 * b)) & np.uint64(0xFF))
+        crc = np.int64(msg[k, MSG_CRC_REGISTER])
+        for b in range(1, n):
+            crc = np.int64(crc_step[crc ^ out[j, b]])
+        out[j, 0] = crc ^ crc_xor_out
+    return -1
