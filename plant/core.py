@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
-from typing import Any, Protocol
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol, overload
 
 import can
 import numpy as np
@@ -27,6 +27,79 @@ RowSink = Callable[[dict], None]
 # Tolerance of "at or after" in internal steps: a target within this share of a step of a
 # boundary is on it (float error), so ceil() never adds a whole step to an on-grid target.
 _STEP_TOL = 1e-6
+
+
+class RowTable(Sequence[dict]):
+    """Records of one fixed layout kept as float64 columns, in blocks of rows.
+
+    A long run keeps no Python object per row (a row is a slice of a preallocated block;
+    a 10 min run's plant truth is 60 000 x 92 floats). ``new_row`` hands out the next row
+    to fill; ``column`` gives a field over all rows; ``table[i]`` is row i as a dict of
+    the layout's fields (scalars as ``float``, or ``bool`` for the ``bools`` fields, the
+    wider fields as arrays), for readers of rows.
+    """
+
+    def __init__(self, layout: Sequence[tuple[str, int]], bools: Sequence[str] = (),
+                 block_rows: int = 4096) -> None:
+        self.layout = tuple(layout)
+        self._slices: dict[str, tuple[int, int]] = {}
+        i = 0
+        for name, width in self.layout:
+            self._slices[name] = (i, width)
+            i += max(width, 1)
+        self.width = i
+        self._bools = frozenset(bools)
+        self._block_rows = block_rows
+        self._blocks: list[np.ndarray] = []
+        self._n = 0
+
+    def new_row(self) -> np.ndarray:
+        """The next row (uninitialised: the caller fills every field)."""
+        i = self._n % self._block_rows
+        if i == 0:
+            self._blocks.append(np.empty((self._block_rows, self.width)))
+        self._n += 1
+        return self._blocks[-1][i]
+
+    def __len__(self) -> int:
+        return self._n
+
+    def values(self) -> np.ndarray:
+        """Every row as one (n, width) array (a copy)."""
+        if not self._blocks:
+            return np.empty((0, self.width))
+        return np.concatenate(self._blocks)[: self._n]
+
+    def column(self, name: str) -> np.ndarray:
+        """Field ``name`` of every row: shape (n,) for a scalar, (n, width) otherwise."""
+        start, width = self._slices[name]
+        parts = [b[:, start : start + max(width, 1)] for b in self._blocks]
+        col = np.concatenate(parts)[: self._n] if parts else np.empty((0, max(width, 1)))
+        return col[:, 0].copy() if width == 0 else col
+
+    @overload
+    def __getitem__(self, index: int) -> dict: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> list[dict]: ...
+
+    def __getitem__(self, index: int | slice) -> dict | list[dict]:
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(self._n))]
+        if index < 0:
+            index += self._n
+        if not 0 <= index < self._n:
+            raise IndexError("row index out of range")
+        row = self._blocks[index // self._block_rows][index % self._block_rows]
+        out: dict = {}
+        for name, (start, width) in self._slices.items():
+            if width:
+                out[name] = row[start : start + width].copy()
+            elif name in self._bools:
+                out[name] = bool(row[start])
+            else:
+                out[name] = float(row[start])
+        return out
 
 
 class PlantModel(Protocol):
@@ -49,6 +122,22 @@ class PlantModel(Protocol):
     def truth(self) -> dict: ...
 
 
+def truth_row_layout() -> tuple[tuple[str, int], ...]:
+    """The layout of a truth row: publication time, plant time, fail-safe flag, then
+    ``Plant.truth()`` (the keys of the dict rows ``on_row`` receives, in their order)."""
+    from plant.sim import TRUTH_LAYOUT
+
+    return (("t_mono_s", 0), ("t_s", 0), ("failsafe", 0), *TRUTH_LAYOUT)
+
+
+def truth_table_for(plant: PlantModel) -> RowTable | None:
+    """A truth-row table for ``plant``, or None when it cannot fill one (an FMU: its rows
+    go to ``on_row`` as dicts)."""
+    if not hasattr(plant, "truth_into"):
+        return None
+    return RowTable(truth_row_layout(), bools=("failsafe",))
+
+
 class PlantCore:
     """A :class:`Plant` with its command intake (E2E, limits, fail-safe) and sensor encoder."""
 
@@ -58,6 +147,7 @@ class PlantCore:
         clock: Callable[[], float] = time.monotonic,
         command_timeout_s: float = 0.05,
         on_row: RowSink | None = None,
+        truth_table: RowTable | None = None,
     ) -> None:
         self.plant = plant
         self.intake = CommandIntake(timeout_s=command_timeout_s, clock=clock)
@@ -66,6 +156,9 @@ class PlantCore:
         # path from state to frames), else its Sensors (an FMU)
         self._sensor_vector = getattr(plant, "sensor_vector", None)
         self.on_row = on_row
+        if truth_table is not None and tuple(truth_table.layout) != truth_row_layout():
+            raise ValueError("truth_table must have the layout of truth_row_layout()")
+        self.truth_table = truth_table
         self.frames_encoded = 0
 
     def warm_up(self) -> None:
@@ -109,6 +202,12 @@ class PlantCore:
         else:
             frames = self.encoder.encode(self.plant.sensors())
         self.frames_encoded += len(frames)
+        if self.truth_table is not None:
+            r = self.truth_table.new_row()
+            r[0] = t_mono_s
+            r[1] = self.plant.t
+            r[2] = self.intake.failsafe
+            self.plant.truth_into(r[3:])  # type: ignore[attr-defined]
         if self.on_row is not None:
             row: dict = {"t_mono_s": t_mono_s, "t_s": self.plant.t,
                          "failsafe": self.intake.failsafe}

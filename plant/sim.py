@@ -254,6 +254,12 @@ class Plant:
             self._vector_steps = self._steps
         return self._vector
 
+    def truth_into(self, out: np.ndarray) -> None:
+        """``truth()`` as one flat float row of ``TRUTH_LAYOUT`` into ``out`` (a row of a
+        record table: no objects per call; the same values, tested equal)."""
+        _truth_vector(self._s, self._o, self._corner_x, self._corner_y, self._bump_gain,
+                      self.t, self.mu, self._dem_t, self._dem_s, out)
+
     def truth(self) -> dict[str, float | np.ndarray]:
         """Ground truth for logging: every state and per-wheel force, slip and load."""
         st = self.state
@@ -263,6 +269,67 @@ class Plant:
         d["demand_torque"] = self._dem_t.copy()
         d["demand_steer"] = self._dem_s.copy()
         return d
+
+
+#: ``Plant.truth()``'s keys in its order with their widths (0: a scalar), the layout of
+#: ``Plant.truth_into``'s row.
+TRUTH_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("t", 0), ("x", 0), ("y", 0), ("yaw", 0), ("vx", 0), ("vy", 0), ("yaw_rate", 0),
+    ("roll", 0), ("roll_rate", 0), ("pitch", 0), ("pitch_rate", 0), ("heave", 0),
+    ("heave_rate", 0), ("ax", 0), ("ay", 0), ("az", 0), ("fz", 4), ("fx", 4), ("fy", 4),
+    ("slip_ratio", 4), ("slip_angle", 4), ("slip_ratio_tire", 4), ("slip_angle_tire", 4),
+    ("wheel_speed", 4), ("steer", 4), ("steer_actuator", 4), ("susp_travel", 4),
+    ("torque", 4), ("motor_torque", 4), ("brake_torque", 4), ("unsprung_z", 4), ("mu", 0),
+    ("friction_torque", 4), ("demand_torque", 4), ("demand_steer", 4),
+)
+TRUTH_WIDTH = sum(max(w, 1) for _, w in TRUTH_LAYOUT)
+
+
+@njit(cache=True)
+def _truth_vector(s: np.ndarray, o: np.ndarray, corner_x: np.ndarray, corner_y: np.ndarray,
+                  bump_gain: np.ndarray, t: float, mu: float, dem_t: np.ndarray,
+                  dem_s: np.ndarray, out: np.ndarray) -> None:
+    """``Plant.truth()`` flat in ``TRUTH_LAYOUT`` order: the same operations as
+    ``PlantState``'s fields (bit-identical, tested)."""
+    out[0] = t
+    out[1] = s[L.X]
+    out[2] = s[L.Y]
+    out[3] = s[L.YAW]
+    out[4] = s[L.VX]
+    out[5] = s[L.VY]
+    out[6] = s[L.YAW_RATE]
+    out[7] = s[L.ROLL]
+    out[8] = s[L.ROLL_RATE]
+    out[9] = s[L.PITCH]
+    out[10] = s[L.PITCH_RATE]
+    out[11] = s[L.HEAVE]
+    out[12] = s[L.HEAVE_RATE]
+    out[13] = o[L.O_AX]
+    out[14] = o[L.O_AY]
+    out[15] = o[L.O_AZ]
+    for i in range(4):
+        zb = s[L.HEAVE] + corner_y[i] * s[L.ROLL]
+        susp = s[L.ZU + i] - (zb - corner_x[i] * s[L.PITCH])
+        act = s[L.STEER_ACT + i]
+        out[16 + i] = o[L.O_FZ + i]
+        out[20 + i] = o[L.O_FX + i]
+        out[24 + i] = o[L.O_FY + i]
+        out[28 + i] = o[L.O_KAPPA + i]
+        out[32 + i] = o[L.O_ALPHA + i]
+        out[36 + i] = o[L.O_KAPPA_T + i]
+        out[40 + i] = o[L.O_ALPHA_T + i]
+        out[44 + i] = s[L.OMEGA + i]
+        out[48 + i] = act + bump_gain[i] * susp
+        out[52 + i] = act
+        out[56 + i] = susp
+        out[60 + i] = s[L.MOTOR + i] + s[L.BRAKE + i]
+        out[64 + i] = s[L.MOTOR + i]
+        out[68 + i] = s[L.BRAKE + i]
+        out[72 + i] = s[L.ZU + i]
+        out[77 + i] = o[L.O_FRICTION + i]
+        out[81 + i] = dem_t[i]
+        out[85 + i] = dem_s[i]
+    out[76] = mu
 
 
 _C_SCALARS = tuple(sensor_channel(f) for f in (

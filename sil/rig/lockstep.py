@@ -22,15 +22,16 @@ import can
 from can.interfaces.virtual import VirtualBus
 
 from dbc.codec import MESSAGE_SLOTS_KNOWN
-from ecu.node import EcuCore, cycle_row
+from ecu.node import EcuCore
 from ecu.options import Options
 from ecu.reference import Reference
 from faults import FaultPlan, ForeignNode, overrun_hook, wrap_bus
 from plant import Plant, VehicleParams
-from plant.core import PlantCore
+from plant.core import PlantCore, truth_table_for
 from plant.fmu.host import FmuPlant
 from sil.rig.config import RunConfig
 from sil.rig.records import BusLogWriter, RunRecords
+from sil.rig.rows import CycleRows
 from sil.scenario.metrics import percentiles
 
 GC_PERIODS = 100  # lockstep cycles between two young-generation collections
@@ -231,9 +232,12 @@ def run_lockstep(
     plant = make_plant(cfg)
     core = EcuCore(cfg.ecu_calibration(), Options(**cfg.options()), reference,
                    clock=clock)
+    # records as columns (no Python objects per row); an FMU plant's rows stay dicts
+    truth_table = truth_table_for(plant)
     plant_rows: list[dict] = []
-    ecu_rows: list[dict] = []
-    plant_core = PlantCore(plant, clock=clock, on_row=plant_rows.append)
+    ecu_rows = CycleRows()
+    plant_core = PlantCore(plant, clock=clock, truth_table=truth_table,
+                           on_row=plant_rows.append if truth_table is None else None)
     frames = 0
     overruns = missed = 0
     overran = False
@@ -301,7 +305,7 @@ def run_lockstep(
                     else:
                         sent = core.release(result, clock.t)
                     send_burst(ecu_bus, sent, t_done)
-                    ecu_rows.append(cycle_row(result, clock.t, t_done, overran))
+                    ecu_rows.append(result, clock.t, t_done, overran)
                 foreign_turn(clock.t)
                 frames += log_wire()
                 t_cmd = t_k + command_delay_s
@@ -321,13 +325,16 @@ def run_lockstep(
         if bus is not None:
             bus.shutdown()
     loop_wall_s = time.perf_counter() - t_wall
+    step_us = ecu_rows.column("step_us")
+    step_ms = percentiles((step_us * 1e-3).tolist() if step_us is not None
+                          else (r["step_us"] * 1e-3 for r in ecu_rows))
     return RunRecords(
-        plant_rows=plant_rows,
+        plant_rows=truth_table if truth_table is not None else plant_rows,
         ecu_rows=ecu_rows,
         ecu=core.summary() | {
             "overruns": overruns,
             "missed_command_periods": missed,
-            "ecu_step_ms": percentiles(r["step_us"] * 1e-3 for r in ecu_rows),
+            "ecu_step_ms": step_ms,
             "deadline_budget_ms": cfg.budget_ms,
             "frames_sent_on_wire": ecu_wire.sent,
         },

@@ -15,6 +15,7 @@ import json
 import math
 import struct
 import zlib
+from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +25,7 @@ import can
 import numpy as np
 from can.io import blf as _blf
 
+from plant.core import RowTable
 from sil.scenario.trace import AFV_VERTICES, WHEEL_NAMES, Trace
 
 _PLANT_SCALARS = {
@@ -196,8 +198,8 @@ class BusLogWriter(can.BLFWriter):
 class RunRecords:
     """Everything one run recorded, in the same shape from both run paths."""
 
-    plant_rows: list[dict] = field(default_factory=list)
-    ecu_rows: list[dict] = field(default_factory=list)
+    plant_rows: Sequence[dict] = field(default_factory=list)  # a list, or a RowTable
+    ecu_rows: Sequence[dict] = field(default_factory=list)  # a list, or a CycleRows
     ecu: dict[str, Any] = field(default_factory=dict)  # the ECU side's summary
     plant: dict[str, Any] = field(default_factory=dict)  # the plant side's summary
     frames_logged: int = 0
@@ -284,8 +286,103 @@ def _wheels(row: dict, key: str, column: str, out: dict) -> None:
         out[name] = float(v)
 
 
-def build_trace(plant_rows: list[dict], ecu_rows: list[dict], period_s: float = 0.010) -> Trace:
-    """One row per plant publication, with the ECU cycle that used it."""
+def build_trace(plant_rows: Sequence[dict], ecu_rows: Sequence[dict],
+                period_s: float = 0.010) -> Trace:
+    """One row per plant publication, with the ECU cycle that used it.
+
+    Rows kept as columns (the lockstep engine's ``RowTable`` and ``CycleRows``) are
+    joined column by column; dict rows row by row (``build_trace_reference``; the two
+    give the same trace, tested).
+    """
+    if isinstance(plant_rows, RowTable) and len(plant_rows) and (
+            not len(ecu_rows) or getattr(ecu_rows, "column", lambda _: None)("t_mono_s")
+            is not None):
+        return _build_trace_columns(plant_rows, ecu_rows, period_s)
+    return build_trace_reference(plant_rows, ecu_rows, period_s)
+
+
+def _build_trace_columns(plant: RowTable, ecu: Any, period_s: float) -> Trace:
+    """``build_trace_reference`` over columns: every trace column as one array, in the
+    order the row-by-row join would first meet it (row of first value, then its place
+    in a row)."""
+    n = len(plant)
+    cols: dict[str, tuple[int, int, np.ndarray]] = {}  # name -> (first row, place, values)
+    place = 0
+
+    def add(name: str, values: np.ndarray, present: np.ndarray | None = None) -> None:
+        nonlocal place
+        place += 1
+        if present is None:
+            cols[name] = (0, place, values)
+            return
+        where = np.flatnonzero(present)
+        if where.size:
+            cols[name] = (int(where[0]), place, np.where(present, values, math.nan))
+
+    t_mono = plant.column("t_mono_s")
+    add("t_s", plant.column("t_s"))
+    for key, col in _PLANT_SCALARS.items():
+        add(col, plant.column(key))
+    add("plant_failsafe", (plant.column("failsafe") != 0.0).astype(float))
+    vx, vy = plant.column("vx").tolist(), plant.column("vy").tolist()
+    add("sideslip_rad", np.array([math.atan2(b, max(a, 0.1)) for a, b in zip(vx, vy,
+                                                                               strict=True)]))
+    for key, col in _PLANT_WHEELS.items():
+        values = plant.column(key)
+        for w, name in enumerate(_wheel_names(col)):
+            add(name, values[:, w])
+    if len(ecu):
+        ecu_times = ecu.column("t_mono_s")
+        i = np.searchsorted(ecu_times, t_mono, side="left")
+        j = np.minimum(i, ecu_times.size - 1)
+        paired = (i < ecu_times.size) & (ecu_times[j] - t_mono < period_s)
+
+        def take(name: str) -> np.ndarray:
+            return ecu.column(name)[j]
+
+        out = paired & (take("has_output") != 0.0)
+        cmd = paired & (take("has_commands") != 0.0)
+        add("mode", np.array([float(_MODES.get(m, math.nan)) for m in ecu.modes])[j], paired)
+        for key, col in _ECU_SCALARS.items():
+            add(col, take(key), paired if key == "step_us" else out)
+        demand = take("demand")
+        for k, col in enumerate(("demand_fx_n", "demand_fy_n", "demand_mz_nm")):
+            add(col, demand[:, k], out)
+        f = take("f_alloc")
+        for k, name in enumerate(WHEEL_NAMES):
+            add(f"fx_cmd_n_{name}", f[:, 2 * k], out)
+            add(f"fy_cmd_n_{name}", f[:, 2 * k + 1], out)
+        for key, col, present in (("fz_hat", "fz_hat_n", out), ("torque_cmd_nm", "torque_cmd_nm",
+                                  cmd), ("steer_cmd_rad", "steer_cmd_rad", cmd)):
+            values = take(key)
+            for w, name in enumerate(_wheel_names(col)):
+                add(name, values[:, w], present)
+        vertices = take("polygon_vertices")
+        poly = take("polygons")
+        for w, names in enumerate(_AFV_NAMES):
+            for k, (fx_name, fy_name) in enumerate(names):
+                has = out & (vertices > k)
+                add(fx_name, _vertex(poly, vertices, w, k, 0), has)
+                add(fy_name, _vertex(poly, vertices, w, k, 1), has)
+    order = sorted(cols, key=lambda c: cols[c][:2])
+    trace = Trace.from_columns({name: cols[name][2] for name in order})
+    if len(trace) != n:
+        raise ValueError(f"trace of {len(trace)} rows from {n} plant rows")
+    return trace
+
+
+def _vertex(poly: np.ndarray, vertices: np.ndarray, wheel: int, k: int, axis: int) -> np.ndarray:
+    """Vertex k of one wheel's polygon (fx or fy) per row: the rows store each polygon
+    (4, K, 2) flat with its own K."""
+    count = np.where(vertices > 0, vertices, 0.0).astype(np.int64)  # NaN: no polygon
+    index = (wheel * count + k) * 2 + axis
+    index = np.minimum(index, poly.shape[1] - 1)
+    return poly[np.arange(poly.shape[0]), index]
+
+
+def build_trace_reference(plant_rows: Sequence[dict], ecu_rows: Sequence[dict],
+                          period_s: float = 0.010) -> Trace:
+    """One row per plant publication, with the ECU cycle that used it (row by row)."""
     trace = Trace()
     ecu_times = np.array([r["t_mono_s"] for r in ecu_rows]) if ecu_rows else np.zeros(0)
     for prow in plant_rows:

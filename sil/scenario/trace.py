@@ -121,26 +121,42 @@ STANDARD_COLUMNS: tuple[str, ...] = SCALAR_COLUMNS + tuple(
 
 
 class Trace:
-    """A growable table of float columns, one row per control period."""
+    """A growable table of float columns, one row per control period.
+
+    Columns are float64 arrays grown by doubling (8 bytes a value, not a Python float
+    each), so a 10 min run's trace stays a compact table.
+    """
 
     def __init__(self, columns: Iterable[str] = ()) -> None:
-        self._data: dict[str, list[float]] = {}
+        self._data: dict[str, np.ndarray] = {}  # each of length _cap; rows [:_n] are set
         self._n = 0
+        self._cap = 0
         self._cache: dict[str, np.ndarray] = {}
         for name in columns:
             self._add_column(name)
 
     def _add_column(self, name: str) -> None:
         if name not in self._data:
-            self._data[name] = [math.nan] * self._n
+            self._data[name] = np.full(self._cap, math.nan)
+
+    def _grow(self) -> None:
+        cap = max(64, 2 * self._cap)
+        for name, col in self._data.items():
+            new = np.full(cap, math.nan)
+            new[: self._n] = col[: self._n]
+            self._data[name] = new
+        self._cap = cap
 
     def append(self, row: Mapping[str, float]) -> None:
         """Add one row; unknown keys become new NaN-back-filled columns."""
         for name in row:
             self._add_column(name)
+        if self._n == self._cap:
+            self._grow()
+        n = self._n
         for name, col in self._data.items():
             value = row.get(name, math.nan)
-            col.append(float(value) if value is not None else math.nan)
+            col[n] = float(value) if value is not None else math.nan
         self._n += 1
         self._cache.clear()
 
@@ -150,11 +166,11 @@ class Trace:
         trace = cls()
         lengths = set()
         for name, values in columns.items():
-            trace._data[name] = [float(v) for v in np.asarray(values, dtype=float).ravel()]
+            trace._data[name] = np.array(np.asarray(values, dtype=float).ravel(), dtype=float)
             lengths.add(len(trace._data[name]))
         if len(lengths) > 1:
             raise ValueError(f"columns have different lengths: {sorted(lengths)}")
-        trace._n = lengths.pop() if lengths else 0
+        trace._n = trace._cap = lengths.pop() if lengths else 0
         return trace
 
     def __len__(self) -> int:
@@ -176,7 +192,7 @@ class Trace:
             raise KeyError(f"trace has no column {name!r}")
         arr = self._cache.get(name)
         if arr is None:
-            arr = np.asarray(self._data[name], dtype=float)
+            arr = self._data[name][: self._n].view()  # rows once set never change
             arr.setflags(write=False)
             self._cache[name] = arr
         return arr
@@ -212,15 +228,18 @@ class Trace:
     def to_csv(self, path: str | Path) -> None:
         """Write the documented CSV format (bit-exact floats)."""
         names = list(self._data)
-        cols = [self._data[n] for n in names]
         with Path(path).open("w", newline="") as fh:
             csv.writer(fh).writerow(names)
             # the rows as csv.writer writes floats (never quoted, CRLF), joined directly:
-            # the writer's call per row costs a third of the time
-            if not cols:
+            # the writer's call per row costs a third of the time; in blocks of rows, so
+            # a long trace never has all its values as Python floats at once
+            if not names:
                 fh.write("\r\n" * self._n)
-            fh.write("".join(",".join(map(repr, row)) + "\r\n"
-                             for row in zip(*cols, strict=True)))
+            step = 2048
+            for a in range(0, self._n if names else 0, step):
+                cols = [self._data[n][a : min(a + step, self._n)].tolist() for n in names]
+                fh.write("".join(",".join(map(repr, row)) + "\r\n"
+                                 for row in zip(*cols, strict=True)))
 
     @classmethod
     def from_csv(cls, path: str | Path) -> Trace:
@@ -238,7 +257,8 @@ class Trace:
                     f"{path}: row {i + 1} has {len(row)} fields, expected {len(names)}"
                 )
         trace = cls(names)
+        table = np.array(rows, dtype=float).reshape(len(rows), len(names))
         for j, name in enumerate(names):
-            trace._data[name] = [row[j] for row in rows]
-        trace._n = len(rows)
+            trace._data[name] = table[:, j].copy()
+        trace._n = trace._cap = len(rows)
         return trace
