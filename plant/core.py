@@ -162,12 +162,17 @@ class PlantCore:
         self.frames_encoded = 0
 
     def warm_up(self) -> None:
-        """Build the codec's tables and the truth cache off the schedule.
+        """Build the codec's tables, load the compiled sensor and truth paths and fill the
+        truth cache, off the schedule.
 
         A throw-away encoder is used, so the alive counters still start at 0 on the bus.
         """
+        if self._sensor_vector is not None:
+            dbc.SensorEncoder().encode_vector(self._sensor_vector())
         dbc.SensorEncoder().encode(self.plant.sensors())
         self.plant.truth()
+        if self.truth_table is not None:
+            self.plant.truth_into(np.empty(self.truth_table.width))  # type: ignore[attr-defined]
 
     def integrate_to(self, t_sim_s: float) -> None:
         """Advance the car to the first internal step boundary at or after ``t_sim_s``."""

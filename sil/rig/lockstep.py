@@ -254,6 +254,7 @@ def run_lockstep(
         for frame in foreign.frames_until(t):
             send(foreign_bus, frame, frame.timestamp)
 
+    plant_core.warm_up()  # compiled paths loaded before the first cycle, not in it
     n_cycles = round(duration_s / period_s)
     # Garbage collection as in the real-time ECU (ecu.rt): the heap built so far (modules,
     # maneuver, solver, JIT kernels) is frozen out of the collector's reach, automatic
