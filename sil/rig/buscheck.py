@@ -31,6 +31,7 @@ frame's rate allowance, never narrows it), so a loss never shows as a violation.
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -136,10 +137,13 @@ class BusCheck:
 
 
 def check_frames(
-    frames: list[can.Message], period_s: float = limits.CONTROL_PERIOD_S, window_cycles: int = 25
+    frames: Iterable[can.Message], period_s: float = limits.CONTROL_PERIOD_S,
+    window_cycles: int = 25,
 ) -> BusCheck:
-    """Run every check over a list of frames in receive order."""
-    result = BusCheck(frames=len(frames))
+    """Run every check over frames in receive order (a list, or a log read as it goes:
+    one pass, nothing kept per frame but command times and raw values)."""
+    result = BusCheck()
+    n_frames = 0
     status_ids = dbc.STATUS_FRAME_IDS
     last_raw: dict[int, dict[str, int]] = {}
     e2e = dbc.CommandReceiver()
@@ -152,6 +156,7 @@ def check_frames(
     pending = 0  # doubles in the current stretch, judged when its closing status frame comes
     signal_raw: dict[str, list[int]] = defaultdict(list)
     for msg in frames:
+        n_frames += 1
         fid = msg.arbitration_id
         if fid in dbc.SENSOR_FRAME_IDS:
             last_sensor_t = msg.timestamp
@@ -208,6 +213,7 @@ def check_frames(
         for name, value in raw.items():
             if name in limits.COMMAND_SIGNAL_LIMITS:
                 signal_raw[name].append(value)
+    result.frames = n_frames
     if pending:  # doubles after the last status frame: no closing frame to delimit them
         result.cycles_not_delimited += 1
     periods: list[float] = []
@@ -254,11 +260,11 @@ def check_blf(path: Path, frames_sent: int | None = None, **kwargs) -> BusCheck:
     """Read a BLF log and check it; ``frames_sent``: what the senders say they put on the
     wire (None when unknown), compared with the frames in the log. A missing log is an
     empty one."""
-    frames: list[can.Message] = []
     if path.exists():
         with can.BLFReader(str(path)) as reader:
-            frames = list(reader)
-    result = check_frames(frames, **kwargs)
+            result = check_frames(reader, **kwargs)  # streamed: a long log is never in memory
+    else:
+        result = check_frames([], **kwargs)
     if frames_sent is not None:
-        result.frames_lost_in_log = max(0, frames_sent - len(frames))
+        result.frames_lost_in_log = max(0, frames_sent - result.frames)
     return result
