@@ -21,6 +21,7 @@ Usage:
     .venv/bin/python bench/bench_compare.py --soak     # adds the 10 min real-time soak
                                                        # (sil run circle --duration 600)
     .venv/bin/python bench/bench_compare.py --short --soak --soak-s 60   # check the soak
+    .venv/bin/python bench/bench_compare.py --lockstep # the lockstep figure and its stages
 
 The real-time figures come with the ECU's side of the sensor-to-command path (its record:
 newest sensor frame received -> computation starts, the computation, -> last frame sent).
@@ -336,7 +337,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--study", choices=["full", "quick", "none"], default=None,
                     help="which paper study to time (default: full; none with --short)")
     ap.add_argument("--no-record", action="store_true", help="do not append to bench/results.md")
+    ap.add_argument("--lockstep", action="store_true",
+                    help="only the lockstep loop against CommonRoad (timed before and after "
+                         "it), with the loop's per-stage breakdown (bench/bench_lockstep.py); "
+                         "nothing recorded")
     args = ap.parse_args(argv)
+    if args.lockstep:
+        return lockstep_only()
     short = args.short
     study = args.study or ("none" if short else "full")
 
@@ -444,6 +451,28 @@ def main(argv: list[str] | None = None) -> int:
         print(f.line())
     if not args.no_record:
         _append_results(figs, ref_s, load1, short)
+    return 0
+
+
+def lockstep_only(repeats: int = 3) -> int:
+    """The lockstep figure alone: CommonRoad, the loop, CommonRoad again, then where a
+    period goes (the stage timers run the loop again; their figure is context)."""
+    from bench.bench_lockstep import stage_times
+
+    ref_s = ref_loop_s()
+    print(f"bench_compare --lockstep {dt.datetime.now().isoformat(timespec='seconds')}  "
+          f"load {os.getloadavg()[0]:.2f}  ref loop {ref_s:.3f} s")
+    cr0 = commonroad_mb_rtf(2.0)
+    ls, _ = lockstep_loop_rtf(repeats)
+    cr1 = commonroad_mb_rtf(2.0)
+    cr = 0.5 * (cr0 + cr1)
+    ratio = ls / cr
+    print(f"CommonRoad MB {cr0:.2f}x / {cr1:.2f}x RT (before / after); lockstep DLC loop "
+          f"{ls:.2f}x RT: {ratio:.2f}x CommonRoad (goal >= 10x: "
+          f"{'met' if ratio >= 10.0 else 'NOT met'})")
+    _, stages = stage_times("dlc", repeats)
+    for label, us in stages.items():
+        print(f"  {label:46s} {us:8.1f} us / period")
     return 0
 
 

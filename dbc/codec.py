@@ -715,6 +715,8 @@ class _Receiver:
         self._by_id = {s.frame_id: (s, _Slot(), _frame_decoder(s.name)) for s in self._specs}
         self._slots = {s.name: self._by_id[s.frame_id][1] for s in self._specs}
         self._slot_list = tuple(self._slots[s.name] for s in self._specs)
+        # (name, slot, timeout) per message, in DBC order: what stale() walks each cycle
+        self._freshness = tuple((s.name, self._slots[s.name], s.timeout_s) for s in self._specs)
         self._known = _spec_by_id()
         self.rejects: dict[str, int] = {}
         self.ignored = 0
@@ -800,11 +802,11 @@ class _Receiver:
         """Names of messages with no valid frame within their timeout (or never)."""
         t = self._clock() if now is None else now
         out = []
-        for s in self._specs:
-            slot = self._slots[s.name]
-            if slot.t_last is None or t - slot.t_last > s.timeout_s:
-                out.append(s.name)
-                if slot.t_last is not None and not slot.stale_counted:
+        for name, slot, timeout_s in self._freshness:
+            t_last = slot.t_last
+            if t_last is None or t - t_last > timeout_s:
+                out.append(name)
+                if t_last is not None and not slot.stale_counted:
                     slot.stale_counted = True
                     self.rejects["stale"] = self.rejects.get("stale", 0) + 1
         return out
