@@ -531,7 +531,9 @@ class _SensorVectorTables:
         from dbc import _kernels as K  # noqa: N812
         from dbc.types import sensor_channel
 
-        sig_i, sig_f, msg = [], [], []
+        sig_i: list[list[int]] = []
+        sig_f: list[list[float]] = []
+        msg: list[list[int]] = []
         for spec in specs:
             begin = len(sig_i)
             for sig in spec.signals:
