@@ -358,26 +358,29 @@ def _build_trace_columns(plant: RowTable, ecu: Any, period_s: float) -> Trace:
             for w, name in enumerate(_wheel_names(col)):
                 add(name, values[:, w], present)
         vertices = take("polygon_vertices")
-        poly = take("polygons")
+        poly = ecu.column("polygons")  # per cycle, indexed by j per column below
         for w, names in enumerate(_AFV_NAMES):
             for k, (fx_name, fy_name) in enumerate(names):
                 has = out & (vertices > k)
-                add(fx_name, _vertex(poly, vertices, w, k, 0), has)
-                add(fy_name, _vertex(poly, vertices, w, k, 1), has)
+                add(fx_name, _vertex(poly, j, vertices, w, k, 0), has)
+                add(fy_name, _vertex(poly, j, vertices, w, k, 1), has)
+        del poly
     order = sorted(cols, key=lambda c: cols[c][:2])
-    trace = Trace.from_columns({name: cols[name][2] for name in order})
+    trace = Trace.from_arrays({name: np.ascontiguousarray(cols.pop(name)[2], dtype=float)
+                               for name in order})
     if len(trace) != n:
         raise ValueError(f"trace of {len(trace)} rows from {n} plant rows")
     return trace
 
 
-def _vertex(poly: np.ndarray, vertices: np.ndarray, wheel: int, k: int, axis: int) -> np.ndarray:
-    """Vertex k of one wheel's polygon (fx or fy) per row: the rows store each polygon
-    (4, K, 2) flat with its own K."""
+def _vertex(poly: np.ndarray, rows: np.ndarray, vertices: np.ndarray, wheel: int, k: int,
+            axis: int) -> np.ndarray:
+    """Vertex k of one wheel's polygon (fx or fy) in cycle ``rows[i]`` for each trace row
+    i: a cycle stores its polygons (4, K, 2) flat with its own K (``vertices``, per
+    trace row)."""
     count = np.where(vertices > 0, vertices, 0.0).astype(np.int64)  # NaN: no polygon
-    index = (wheel * count + k) * 2 + axis
-    index = np.minimum(index, poly.shape[1] - 1)
-    return poly[np.arange(poly.shape[0]), index]
+    index = np.minimum((wheel * count + k) * 2 + axis, poly.shape[1] - 1)
+    return poly[rows, index]
 
 
 def build_trace_reference(plant_rows: Sequence[dict], ecu_rows: Sequence[dict],

@@ -173,6 +173,22 @@ class Trace:
         trace._n = trace._cap = lengths.pop() if lengths else 0
         return trace
 
+    @classmethod
+    def from_arrays(cls, columns: Mapping[str, np.ndarray]) -> Trace:
+        """A trace that takes equal-length 1-D float64 arrays as its columns, without
+        copying them (the caller hands them over and no longer writes to them)."""
+        trace = cls()
+        lengths = set()
+        for name, values in columns.items():
+            if values.ndim != 1 or values.dtype != np.float64:
+                raise ValueError(f"column {name!r} is not a 1-D float64 array")
+            trace._data[name] = values
+            lengths.add(values.size)
+        if len(lengths) > 1:
+            raise ValueError(f"columns have different lengths: {sorted(lengths)}")
+        trace._n = trace._cap = lengths.pop() if lengths else 0
+        return trace
+
     def __len__(self) -> int:
         return self._n
 

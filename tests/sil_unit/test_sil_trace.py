@@ -97,3 +97,22 @@ def test_records_keep_every_constraint_polygon_vertex_and_the_plant_states() -> 
                 "steer_actuator_rad", "motor_torque_nm", "brake_torque_nm",
                 "plant_torque_demand_nm", "plant_steer_demand_rad"):
         np.testing.assert_array_equal(tr.wheels(col), [[1.0, 2.0, 3.0, 4.0]])
+
+
+def test_from_arrays_takes_the_columns_and_still_grows() -> None:
+    import numpy as np
+    import pytest
+
+    from sil.scenario.trace import Trace
+
+    a, b = np.arange(3.0), np.full(3, 2.5)
+    t = Trace.from_arrays({"a": a, "b": b})
+    assert len(t) == 3 and t.columns == ["a", "b"]
+    assert np.shares_memory(t["a"], a)  # no copy
+    t.append({"a": 7.0, "c": 1.0})
+    assert t["a"].tolist() == [0.0, 1.0, 2.0, 7.0] and np.isnan(t["c"][:3]).all()
+    assert a.tolist() == [0.0, 1.0, 2.0]  # growing copies, never writes the given array
+    with pytest.raises(ValueError):
+        Trace.from_arrays({"a": np.zeros(2), "b": np.zeros(3)})
+    with pytest.raises(ValueError):
+        Trace.from_arrays({"a": np.zeros((2, 2))})
