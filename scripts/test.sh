@@ -6,5 +6,5 @@ cd "$(dirname "$0")/.."
 .venv/bin/python -m pip install --quiet -e '.[test]'
 .venv/bin/ruff check .
 .venv/bin/lint-imports          # architecture contracts (pyproject.toml [tool.importlinter])
-.venv/bin/mypy                  # ecu, plant, dbc, faults (pyproject.toml [tool.mypy])
+.venv/bin/mypy                  # ecu, plant, dbc, faults, sil (pyproject.toml [tool.mypy])
 .venv/bin/python -m pytest -q "$@"

@@ -17,6 +17,7 @@ import time
 import uuid
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, cast
 
 import can
 from can.interfaces.virtual import VirtualBus
@@ -66,7 +67,8 @@ class LockstepBus(VirtualBus):
     def __init__(self, channel: str, **kwargs) -> None:
         super().__init__(channel=channel, **kwargs)
         fast = _SingleThreadQueue()
-        self.channel[self.channel.index(self.queue)] = fast
+        queues = cast(list[Any], self.channel)  # the channel's queues, shared by its buses
+        queues[queues.index(self.queue)] = fast
         self.queue = fast  # type: ignore[assignment]
         self.sent = 0  # frames this node put on the wire
 
@@ -74,7 +76,7 @@ class LockstepBus(VirtualBus):
         """Every frame waiting in this bus's queue, oldest first, through its filters:
         the frames a ``recv(timeout=0)`` loop returns, without a call per frame."""
         self._check_if_open()
-        q = self.queue
+        q = cast(_SingleThreadQueue, self.queue)
         if not q:
             return []
         msgs = list(q)
@@ -95,7 +97,7 @@ class LockstepBus(VirtualBus):
         self.sent += 1
         rx = None
         own = self.queue
-        for bus_queue in self.channel:
+        for bus_queue in cast(list[_SingleThreadQueue], self.channel):
             if bus_queue is own:
                 continue
             if rx is None:
@@ -107,7 +109,7 @@ class LockstepBus(VirtualBus):
         frames' trip as ``send`` makes it; tested equal)."""
         self._check_if_open()
         own = self.queue
-        others = [q for q in self.channel if q is not own]
+        others = [q for q in cast(list[_SingleThreadQueue], self.channel) if q is not own]
         copy = received_copy
         for msg in msgs:
             msg.timestamp = t

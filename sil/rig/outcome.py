@@ -24,7 +24,7 @@ import json
 import math
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -58,7 +58,7 @@ def exit_code_table() -> str:
     return "\n".join(f"  {code:3d}  {EXIT_CODES[code]}" for code in order)
 
 
-def invalid_reasons(summary: dict, ecu_rows: list[dict]) -> list[str]:
+def invalid_reasons(summary: dict, ecu_rows: Sequence[dict]) -> list[str]:
     """Why a run's results cannot be judged (empty: valid)."""
     reasons = []
     bus = summary["bus_check"]
