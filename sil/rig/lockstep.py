@@ -17,20 +17,22 @@ import time
 import uuid
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, cast
 
 import can
 from can.interfaces.virtual import VirtualBus
 
 from dbc.codec import MESSAGE_SLOTS_KNOWN
-from ecu.node import EcuCore, cycle_row
+from ecu.node import EcuCore
 from ecu.options import Options
 from ecu.reference import Reference
 from faults import FaultPlan, ForeignNode, overrun_hook, wrap_bus
 from plant import Plant, VehicleParams
-from plant.core import PlantCore
+from plant.core import PlantCore, truth_table_for
 from plant.fmu.host import FmuPlant
 from sil.rig.config import RunConfig
 from sil.rig.records import BusLogWriter, RunRecords
+from sil.rig.rows import CycleRows
 from sil.scenario.metrics import percentiles
 
 GC_PERIODS = 100  # lockstep cycles between two young-generation collections
@@ -65,7 +67,8 @@ class LockstepBus(VirtualBus):
     def __init__(self, channel: str, **kwargs) -> None:
         super().__init__(channel=channel, **kwargs)
         fast = _SingleThreadQueue()
-        self.channel[self.channel.index(self.queue)] = fast
+        queues = cast(list[Any], self.channel)  # the channel's queues, shared by its buses
+        queues[queues.index(self.queue)] = fast
         self.queue = fast  # type: ignore[assignment]
         self.sent = 0  # frames this node put on the wire
 
@@ -73,7 +76,7 @@ class LockstepBus(VirtualBus):
         """Every frame waiting in this bus's queue, oldest first, through its filters:
         the frames a ``recv(timeout=0)`` loop returns, without a call per frame."""
         self._check_if_open()
-        q = self.queue
+        q = cast(_SingleThreadQueue, self.queue)
         if not q:
             return []
         msgs = list(q)
@@ -94,7 +97,7 @@ class LockstepBus(VirtualBus):
         self.sent += 1
         rx = None
         own = self.queue
-        for bus_queue in self.channel:
+        for bus_queue in cast(list[_SingleThreadQueue], self.channel):
             if bus_queue is own:
                 continue
             if rx is None:
@@ -106,7 +109,7 @@ class LockstepBus(VirtualBus):
         frames' trip as ``send`` makes it; tested equal)."""
         self._check_if_open()
         own = self.queue
-        others = [q for q in self.channel if q is not own]
+        others = [q for q in cast(list[_SingleThreadQueue], self.channel) if q is not own]
         copy = received_copy
         for msg in msgs:
             msg.timestamp = t
@@ -231,9 +234,12 @@ def run_lockstep(
     plant = make_plant(cfg)
     core = EcuCore(cfg.ecu_calibration(), Options(**cfg.options()), reference,
                    clock=clock)
+    # records as columns (no Python objects per row); an FMU plant's rows stay dicts
+    truth_table = truth_table_for(plant)
     plant_rows: list[dict] = []
-    ecu_rows: list[dict] = []
-    plant_core = PlantCore(plant, clock=clock, on_row=plant_rows.append)
+    ecu_rows = CycleRows()
+    plant_core = PlantCore(plant, clock=clock, truth_table=truth_table,
+                           on_row=plant_rows.append if truth_table is None else None)
     frames = 0
     overruns = missed = 0
     overran = False
@@ -250,6 +256,7 @@ def run_lockstep(
         for frame in foreign.frames_until(t):
             send(foreign_bus, frame, frame.timestamp)
 
+    plant_core.warm_up()  # compiled paths loaded before the first cycle, not in it
     n_cycles = round(duration_s / period_s)
     # Garbage collection as in the real-time ECU (ecu.rt): the heap built so far (modules,
     # maneuver, solver, JIT kernels) is frozen out of the collector's reach, automatic
@@ -301,7 +308,7 @@ def run_lockstep(
                     else:
                         sent = core.release(result, clock.t)
                     send_burst(ecu_bus, sent, t_done)
-                    ecu_rows.append(cycle_row(result, clock.t, t_done, overran))
+                    ecu_rows.append(result, clock.t, t_done, overran)
                 foreign_turn(clock.t)
                 frames += log_wire()
                 t_cmd = t_k + command_delay_s
@@ -321,13 +328,16 @@ def run_lockstep(
         if bus is not None:
             bus.shutdown()
     loop_wall_s = time.perf_counter() - t_wall
+    step_us = ecu_rows.column("step_us")
+    step_ms = percentiles((step_us * 1e-3).tolist() if step_us is not None
+                          else (r["step_us"] * 1e-3 for r in ecu_rows))
     return RunRecords(
-        plant_rows=plant_rows,
+        plant_rows=truth_table if truth_table is not None else plant_rows,
         ecu_rows=ecu_rows,
         ecu=core.summary() | {
             "overruns": overruns,
             "missed_command_periods": missed,
-            "ecu_step_ms": percentiles(r["step_us"] * 1e-3 for r in ecu_rows),
+            "ecu_step_ms": step_ms,
             "deadline_budget_ms": cfg.budget_ms,
             "frames_sent_on_wire": ecu_wire.sent,
         },
