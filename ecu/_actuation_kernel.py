@@ -196,3 +196,129 @@ def split_lead_target(target: np.ndarray, c: float, a: float, state: np.ndarray,
         state[i, 0] = rs
         state[i, 1] = q
         out[i] = rs + q
+
+
+@njit(cache=True)
+def split_torque_target(target: np.ndarray, c: float, lag_drive: float, lag_brake: float,
+                        regen: np.ndarray, state: np.ndarray, started: bool,
+                        out: np.ndarray) -> None:
+    """``ActuationReference.split_torque_target``: ``split_lead_target`` with the lag of the
+    motor, or of the friction brake where the target is beyond -regen."""
+    for i in range(4):
+        if not started:
+            state[i, 0] = target[i]
+            state[i, 1] = 0.0
+        a = lag_brake if target[i] < -regen[i] else lag_drive
+        rs = c * state[i, 0] + (1.0 - c) * target[i]
+        q = a * state[i, 1] + (1.0 - a) * (target[i] - rs)
+        state[i, 0] = rs
+        state[i, 1] = q
+        out[i] = rs + q
+
+
+@njit(cache=True)
+def held_aims(hist: np.ndarray, n: int, x: np.ndarray, average: bool,
+              aims: np.ndarray, n_aims: int) -> int:
+    """Append this period's eq. (24) targets (the mean of the held targets when averaging,
+    else x) to ``aims`` (oldest first, at most aims.shape[0]); returns the new count."""
+    rows = aims.shape[0]
+    if n_aims < rows:
+        row = n_aims
+        n_aims += 1
+    else:
+        for r in range(rows - 1):
+            for i in range(4):
+                aims[r, i] = aims[r + 1, i]
+        row = rows - 1
+    for i in range(4):
+        if average:
+            acc = 0.0
+            for r in range(n):
+                acc = acc + hist[r, i]
+            aims[row, i] = acc / n
+        else:
+            aims[row, i] = x[i]
+    return n_aims
+
+
+@njit(cache=True)
+def _predict_steer(s_o: float, s_cmd: float, lag: float, rs: float) -> float:
+    nxt = s_cmd + (s_o - s_cmd) * lag
+    return s_o + _clip(nxt - s_o, -rs, rs)
+
+
+@njit(cache=True)
+def _predict_torque(t_o: float, t_cmd: float, r_i: float, lag_drive: float,
+                    lag_brake: float, rt: float) -> float:
+    motor_o = t_o if t_o > -r_i else -r_i
+    brake_o = t_o - motor_o
+    motor_t = t_cmd if t_cmd > -r_i else -r_i
+    brake_t = t_cmd - motor_t
+    motor = motor_t + (motor_o - motor_t) * lag_drive
+    brake = brake_t + (brake_o - brake_t) * lag_brake
+    return t_o + _clip(motor + brake - t_o, -rt, rt)
+
+
+@njit(cache=True)
+def _policy(x: float, target: float, prev: float, r_i: float, torque: bool,
+            params: np.ndarray) -> float:
+    """One period of this layer's command rule from model state x (``*_policy``)."""
+    if torque:
+        rt = params[1]
+        t = _clip(target, x - rt, x + rt)
+        motor_o = x if x > -r_i else -r_i
+        brake_o = x - motor_o
+        if t < -r_i:
+            u = -r_i + ((t + r_i - brake_o) * params[7] + brake_o)
+        else:
+            u = (t - motor_o) * params[6] + motor_o
+        return _clip(u, prev - params[3], prev + params[3])
+    rs = params[2]
+    u = (_clip(target, x - rs, x + rs) - x) * params[5] + x
+    return _clip(u, prev - params[4], prev + params[4])
+
+
+@njit(cache=True)
+def _predict(x: float, u: float, r_i: float, torque: bool, params: np.ndarray) -> float:
+    if torque:
+        return _predict_torque(x, u, r_i, params[11], params[12], params[1])
+    return _predict_steer(x, u, params[13], params[2])
+
+
+@njit(cache=True)
+def _horizon_cost(u0: float, x0: float, t0: float, v: float, n: int, r_i: float,
+                  torque: bool, params: np.ndarray) -> float:
+    """``ActuationReference.steer_horizon_cost`` / ``torque_horizon_cost``."""
+    x = _predict(x0, u0, r_i, torque, params)
+    e = x - t0
+    cost = e * e
+    prev = u0
+    for j in range(1, n):
+        t = t0 + j * v
+        u = _policy(x, t, prev, r_i, torque, params)
+        x = _predict(x, u, r_i, torque, params)
+        e = x - t
+        cost = cost + e * e
+        prev = u
+    return cost
+
+
+@njit(cache=True)
+def keep_directions(cmd: np.ndarray, last: np.ndarray, step: np.ndarray, est: np.ndarray,
+                    aims: np.ndarray, n_aims: int, horizon: int, regen: np.ndarray,
+                    torque: bool, params: np.ndarray) -> None:
+    """The reversal rule of ``ActuationReference.commands`` on the limited commands cmd
+    (in place): a command turning back against its last step is held at the last command
+    unless turning back brings the declared model closer over ``horizon`` periods."""
+    m = n_aims - 1
+    for i in range(4):
+        u = cmd[i]
+        prev = last[i]
+        if not ((u - prev) * step[i] < 0.0):
+            continue
+        aim = aims[m, i]
+        v = (aims[m, i] - aims[0, i]) / m if m > 0 else 0.0
+        turn = _horizon_cost(u, est[i], aim, v, horizon, regen[i], torque, params)
+        hold = _horizon_cost(prev, est[i], aim, v, horizon, regen[i], torque, params)
+        if not turn < hold:
+            cmd[i] = prev

@@ -32,6 +32,15 @@
   only the target's low-passed part; the rest is handed on as the declared lag alone would
   follow it (``split_lead_target``). No delay to first order, and less of the one-period
   inverse's gain (up to 20) on what the target does from one period to the next.
+  ``compensation_torque_split_s`` does the same for the torque targets (the lag of the
+  motor, or beyond the motor's regenerative capacity the friction brake's).
+- Reversals against the limiter (``compensation_steer_reversal_periods`` /
+  ``compensation_torque_reversal_periods`` = N): a command that eq. (24) and the limiter's
+  window turn back against its last step is held at the last command unless turning back
+  brings the declared actuator model closer to the target, extrapolated at its own mean
+  rate over the last N periods, over N periods of this layer's own rule
+  (``*_horizon_cost``, ``keeps_direction``). Eq. (24) is the one-period inverse: N = 1 is
+  the rule's absence.
 """
 
 from __future__ import annotations
@@ -46,10 +55,14 @@ from ecu.calibration import Calibration
 from ecu.numeric import V_MIN_MPS
 
 from ._actuation_kernel import (
+    _regen_capacity,
     actuator_commands,
     actuator_commit,
     capped_slip_angles,
+    held_aims,
+    keep_directions,
     split_lead_target,
+    split_torque_target,
 )
 
 SlipAngleFn = Callable[[np.ndarray, np.ndarray, float, np.ndarray], np.ndarray]
@@ -127,6 +140,11 @@ class ActuationReference:
         self.split_steer = (math.exp(-dT / cal.compensation_steer_split_s)
                             if cal.compensation_steer_split_s > 0.0 else 0.0)
         self.torque_taps = max(1, int(cal.compensation_torque_taps))
+        self.split_torque = (math.exp(-dT / cal.compensation_torque_split_s)
+                             if cal.compensation_torque_split_s > 0.0 else 0.0)
+        # horizons (periods) on which a command reversal is judged (keeps_direction)
+        self.reversal_steer = max(0, int(cal.compensation_steer_reversal_periods))
+        self.reversal_torque = max(0, int(cal.compensation_torque_reversal_periods))
         self.inverse_util_max = cal.inverse_util_max
         self.iw_over_r = cal.wheel_inertia_kgm2 / cal.wheel_radius_m
         # slip limiter: the slip ratios where the ECU's own (fitted brush) tire model is in
@@ -147,6 +165,14 @@ class ActuationReference:
         self._hist_steer: list[list[float]] = []
         self._hist_torque: list[list[float]] = []
         self._split: list[list[float]] | None = None
+        self._split_t: list[list[float]] | None = None
+        # the targets eq. (24) aimed at (newest last) and the last committed command steps
+        self._aims_s: list[list[float]] = []
+        self._aims_t: list[list[float]] = []
+        self._cmd_s: list[float] | None = None
+        self._cmd_t: list[float] | None = None
+        self._step_s = [0.0] * 4
+        self._step_t = [0.0] * 4
 
     def _averaged(self, hist: list[list[float]], target: list[float], taps: int
                   ) -> list[float]:
@@ -192,6 +218,94 @@ class ActuationReference:
             st[i][0], st[i][1] = rs, q
             out[i] = rs + q
         return out
+
+    def split_torque_target(self, target: list[float], regen_nm: list[float]) -> list[float]:
+        """``split_lead_target`` for the torque targets: the rest goes through the lag of
+        the actuator that takes it, the motor's, or beyond the motor's regenerative
+        capacity -R the friction brake's (c = exp(-dT / compensation_torque_split_s))."""
+        c = self.split_torque
+        if c <= 0.0:
+            return target
+        st = self._split_t
+        if st is None:
+            st = [[target[i], 0.0] for i in range(4)]
+            self._split_t = st
+        out = [0.0] * 4
+        for i in range(4):
+            a = self.lag_brake if target[i] < -regen_nm[i] else self.lag_drive
+            rs = c * st[i][0] + (1.0 - c) * target[i]
+            q = a * st[i][1] + (1.0 - a) * (target[i] - rs)
+            st[i][0], st[i][1] = rs, q
+            out[i] = rs + q
+        return out
+
+    @staticmethod
+    def _push_aims(aims: list[list[float]], target: list[float], n: int) -> None:
+        """Keep the last n + 1 targets eq. (24) aimed at (oldest first)."""
+        aims.append(list(target))
+        if len(aims) > n + 1:
+            del aims[0]
+
+    @staticmethod
+    def aim_rate(aims: list[list[float]], i: int) -> float:
+        """Wheel i's target rate per period over the held targets (0 with one)."""
+        m = len(aims) - 1
+        return (aims[-1][i] - aims[0][i]) / m if m > 0 else 0.0
+
+    def steer_policy(self, x: float, target: float, prev: float) -> float:
+        """This layer's steering command from model state x: eq. (24) on the target
+        clipped to the declared actuator rate, then the limiter's window around prev."""
+        rs, ls = self.act_rate_steer, self.lim_rate_steer
+        u = compensate(_clip(target, x - rs, x + rs), x, self.gain_steer)
+        return _clip(u, prev - ls, prev + ls)
+
+    def torque_policy(self, x: float, target: float, prev: float, regen_nm: float) -> float:
+        """The same for the torque (motor + friction-brake split)."""
+        rt, lt = self.act_rate_torque, self.lim_rate_torque
+        u = self.compensate_torque(_clip(target, x - rt, x + rt), x, regen_nm)
+        return _clip(u, prev - lt, prev + lt)
+
+    def steer_horizon_cost(self, u0: float, x0: float, t0: float, v: float, n: int
+                           ) -> float:
+        """Sum of squared model errors over n periods: command u0 now, then this layer's
+        own policy against the target extrapolated at rate v (t0 + j v in period j)."""
+        x = self.predict_steer(x0, u0)
+        e = x - t0
+        cost = e * e
+        prev = u0
+        for j in range(1, n):
+            t = t0 + j * v
+            u = self.steer_policy(x, t, prev)
+            x = self.predict_steer(x, u)
+            e = x - t
+            cost = cost + e * e
+            prev = u
+        return cost
+
+    def torque_horizon_cost(self, u0: float, x0: float, t0: float, v: float, n: int,
+                            regen_nm: float) -> float:
+        """``steer_horizon_cost`` for a torque actuator (regenerative capacity held)."""
+        x = self.predict_torque(x0, u0, regen_nm)
+        e = x - t0
+        cost = e * e
+        prev = u0
+        for j in range(1, n):
+            t = t0 + j * v
+            u = self.torque_policy(x, t, prev, regen_nm)
+            x = self.predict_torque(x, u, regen_nm)
+            e = x - t
+            cost = cost + e * e
+            prev = u
+        return cost
+
+    @staticmethod
+    def keeps_direction(u: float, prev: float, step: float, cost_turn: float,
+                        cost_hold: float) -> bool:
+        """Hold the last command instead of u when u turns the command back against its
+        last step and turning back does not bring the declared actuator model closer to
+        the target over the horizon (cost_turn, cost_hold: ``*_horizon_cost`` of u and of
+        prev)."""
+        return (u - prev) * step < 0.0 and not cost_turn < cost_hold
 
     def wheel_torque(self, fx: np.ndarray, accel_x_mps2: float) -> list[float]:
         """Eq. (4): the torque that gives fx at the road while the wheel spins up with the car."""
@@ -361,25 +475,46 @@ class ActuationReference:
             steer_act_rad = self.split_lead_target([float(v) for v in steer_act_rad])
             steer_act_rad = self._averaged(self._hist_steer, [float(v) for v in steer_act_rad],
                                            self.input_taps)
+        regens = [self.regen_capacity_nm(float(ws[i])) for i in range(4)]
         if self.gain_drive > 1.0 or self.gain_brake > 1.0:
+            torque_nm = self.split_torque_target([float(v) for v in torque_nm], regens)
             torque_nm = self._averaged(self._hist_torque, [float(v) for v in torque_nm],
                                        self.torque_taps)
+        nt, ns = self.reversal_torque, self.reversal_steer
+        if nt > 0:
+            self._push_aims(self._aims_t, [float(v) for v in torque_nm], nt)
+        if ns > 0:
+            self._push_aims(self._aims_s, [float(v) for v in steer_act_rad], ns)
         tq = [0.0] * 4
         st = [0.0] * 4
         for i in range(4):
-            regen = self.regen_capacity_nm(float(ws[i]))
+            regen = regens[i]
             self._regen[i] = regen
-            target = _clip(float(torque_nm[i]), t_o[i] - rt, t_o[i] + rt)
+            aim = float(torque_nm[i])
+            target = _clip(aim, t_o[i] - rt, t_o[i] + rt)
             u = self.compensate_torque(target, t_o[i], regen)
             if last_cmd is not None:
                 prev = float(last_cmd.torque_nm[i])
                 u = _clip(u, prev - lt, prev + lt)
+                if nt > 0 and (u - prev) * self._step_t[i] < 0.0:
+                    v = self.aim_rate(self._aims_t, i)
+                    turn = self.torque_horizon_cost(u, t_o[i], aim, v, nt, regen)
+                    hold = self.torque_horizon_cost(prev, t_o[i], aim, v, nt, regen)
+                    if self.keeps_direction(u, prev, self._step_t[i], turn, hold):
+                        u = prev
             tq[i] = u
-            target = _clip(float(steer_act_rad[i]), s_o[i] - rs, s_o[i] + rs)
+            aim = float(steer_act_rad[i])
+            target = _clip(aim, s_o[i] - rs, s_o[i] + rs)
             u = compensate(target, s_o[i], self.gain_steer)
             if last_cmd is not None:
                 prev = float(last_cmd.steer_rad[i])
                 u = _clip(u, prev - ls, prev + ls)
+                if ns > 0 and (u - prev) * self._step_s[i] < 0.0:
+                    v = self.aim_rate(self._aims_s, i)
+                    turn = self.steer_horizon_cost(u, s_o[i], aim, v, ns)
+                    hold = self.steer_horizon_cost(prev, s_o[i], aim, v, ns)
+                    if self.keeps_direction(u, prev, self._step_s[i], turn, hold):
+                        u = prev
             st[i] = u
         return np.array(tq), np.array(st)
 
@@ -387,6 +522,10 @@ class ActuationReference:
         """The commands that left the limiter: advance the actuator model by one period."""
         tq = [float(v) for v in torque_nm]
         st = [float(v) for v in steer_rad]
+        if self._cmd_t is not None and self._cmd_s is not None:
+            self._step_t = [tq[i] - self._cmd_t[i] for i in range(4)]
+            self._step_s = [st[i] - self._cmd_s[i] for i in range(4)]
+        self._cmd_t, self._cmd_s = tq, st
         if self._est_torque is not None:
             self._est_torque = [
                 self.predict_torque(self._est_torque[i], tq[i], self._regen[i]) for i in range(4)
@@ -442,6 +581,14 @@ class Actuation(ActuationReference):
         self._hist_t = np.zeros((max(1, self.torque_taps), 4))
         self._split_state = np.zeros((4, 2))
         self._split_started = False
+        self._split_t_state = np.zeros((4, 2))
+        self._split_t_started = False
+        # the eq. (24) targets held for the reversal rule (torque, steering) and counts
+        self._aims_t_arr = np.zeros((self.reversal_torque + 1, 4))
+        self._aims_s_arr = np.zeros((self.reversal_steer + 1, 4))
+        self._aims_count = [0, 0]
+        self._cmd_arr: np.ndarray | None = None  # (2, 4) last committed torque, steering
+        self._step_arr = np.zeros((2, 4))
         self._wheel_vx = None
 
     def window_steer_rad(self, steer_meas_rad: np.ndarray, last_cmd: Commands | None
@@ -490,19 +637,49 @@ class Actuation(ActuationReference):
                               self._split_started, split)
             self._split_started = True
             steer = split
+        torque = _as_c4(torque_nm)
+        if (self.gain_drive > 1.0 or self.gain_brake > 1.0) and self.split_torque > 0.0:
+            p = self._params
+            regen = np.array([_regen_capacity(ws[i], p[8], p[9], p[10]) for i in range(4)])
+            split = np.empty(4)
+            split_torque_target(torque, self.split_torque, self.lag_drive, self.lag_brake,
+                                regen, self._split_t_state, self._split_t_started, split)
+            self._split_t_started = True
+            torque = split
         tq = np.empty(4)
         st = np.empty(4)
+        average_steer = self.gain_steer > 1.0 and self.input_taps > 1
+        average_torque = (self.gain_drive > 1.0 or self.gain_brake > 1.0) and self.torque_taps > 1
         actuator_commands(
-            _as_c4(torque_nm), steer, _as_c4(torque_meas_nm),
+            torque, steer, _as_c4(torque_meas_nm),
             _as_c4(steer_meas_rad), ws, last_t, last_s, last_cmd is not None,
-            self.gain_steer > 1.0 and self.input_taps > 1,
-            (self.gain_drive > 1.0 or self.gain_brake > 1.0) and self.torque_taps > 1,
+            average_steer, average_torque,
             self._params, self._est, self._regen_nm, self._flags, self._hist_s, self._hist_t,
             tq, st,
         )
+        if self.reversal_torque > 0:
+            self._aims_count[0] = held_aims(self._hist_t, int(self._flags[2]), torque,
+                                            average_torque, self._aims_t_arr,
+                                            self._aims_count[0])
+            if last_cmd is not None:
+                keep_directions(tq, last_t, self._step_arr[0], self._est[0], self._aims_t_arr,
+                                self._aims_count[0], self.reversal_torque, self._regen_nm,
+                                True, self._params)
+        if self.reversal_steer > 0:
+            self._aims_count[1] = held_aims(self._hist_s, int(self._flags[1]), steer,
+                                            average_steer, self._aims_s_arr,
+                                            self._aims_count[1])
+            if last_cmd is not None:
+                keep_directions(st, last_s, self._step_arr[1], self._est[1], self._aims_s_arr,
+                                self._aims_count[1], self.reversal_steer, self._regen_nm,
+                                False, self._params)
         return tq, st
 
     def commit(self, torque_nm: np.ndarray, steer_rad: np.ndarray) -> None:
         """The commands that left the limiter: advance the actuator model by one period."""
-        actuator_commit(_as_c4(torque_nm), _as_c4(steer_rad), self._params, self._est,
-                        self._regen_nm, self._flags)
+        tq, st = _as_c4(torque_nm), _as_c4(steer_rad)
+        if self._cmd_arr is not None:
+            self._step_arr[0] = tq - self._cmd_arr[0]
+            self._step_arr[1] = st - self._cmd_arr[1]
+        self._cmd_arr = np.array([tq, st])
+        actuator_commit(tq, st, self._params, self._est, self._regen_nm, self._flags)

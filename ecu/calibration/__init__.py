@@ -124,6 +124,15 @@ class Calibration:
     # the slow part is compensated, the rest goes through the declared lag as it would
     # uncompensated (0: the whole target compensated, the paper's eq. 24; ecu.actuation)
     compensation_steer_split_s: float = 0.0
+    # the same split for the torque targets (lag of the motor or, beyond the motor's
+    # regenerative capacity, of the friction brake; 0: the whole target compensated)
+    compensation_torque_split_s: float = 0.0
+    # periods over which a reversal of the steering / torque command is judged on the
+    # declared actuator model: the command turns back only if that brings the model closer
+    # to the target extrapolated at its own rate than holding the last command (0: every
+    # reversal eq. 24 asks for; ecu.actuation.ActuationReference.keeps_direction)
+    compensation_steer_reversal_periods: int = 0
+    compensation_torque_reversal_periods: int = 0
     # highest utilisation |f| / (mu Fz_hat) the inverse tire turns into a slip angle
     inverse_util_max: float = 1.0
     # s, first-order low-pass of the wheel-load estimate (ecu.controller; 0: none)

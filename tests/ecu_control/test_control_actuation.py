@@ -344,7 +344,7 @@ def test_torque_taps_cancel_the_period_two_content() -> None:
     two."""
     def run(taps: int) -> np.ndarray:
         cal = replace(CAL.declare_actuators("lag-only"), actuator_observer_gain=0.0,
-                      compensation_torque_taps=taps)
+                      compensation_torque_taps=taps, compensation_torque_split_s=0.0)
         act = Actuation(cal)
         e = math.exp(-cal.period_s / cal.tau_drive_s)
         x, out = 0.0, []

@@ -2,7 +2,8 @@
 
 Oracle: ``ActuationReference``, the plain-Python eq. (4)/(24)/(35) code, stepped side by side
 with the compiled class on random closed-loop-like sequences (observer start, target
-averages, regen split, actuator-rate and limiter-window clips, slip caps, resets), with and
+averages, target splits, regen split, actuator-rate and limiter-window clips, the reversal
+rule, slip caps, resets), with and
 without compensation and with both steering modes. Equal bit for bit.
 """
 
@@ -24,10 +25,16 @@ CAL = Calibration.load("default")
 @pytest.mark.parametrize("steering", ["ff", "normal"])
 @pytest.mark.parametrize("taps", [1, 2, 3])
 @pytest.mark.parametrize("split_s", [0.0, 0.04])
+@pytest.mark.parametrize("limit_aware", [(0, 0, 0.0), (3, 4, 0.02)])
 def test_compiled_actuation_equals_the_reference(compensate: bool, steering: str,
-                                                 taps: int, split_s: float) -> None:
+                                                 taps: int, split_s: float,
+                                                 limit_aware: tuple[int, int, float]) -> None:
+    """limit_aware: steering and torque reversal horizons (periods), torque split (s)."""
+    n_s, n_t, split_t = limit_aware
     cal = replace(CAL, compensation_steer_taps=taps, compensation_torque_taps=taps,
-                  compensation_steer_split_s=split_s)
+                  compensation_steer_split_s=split_s, compensation_steer_reversal_periods=n_s,
+                  compensation_torque_reversal_periods=n_t,
+                  compensation_torque_split_s=split_t)
     fast = Actuation(cal, steering=steering, compensate_dynamics=compensate)
     ref = ActuationReference(cal, steering=steering, compensate_dynamics=compensate)
     rng = np.random.default_rng(taps + 10 * compensate)
