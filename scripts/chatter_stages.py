@@ -7,7 +7,8 @@ Runs the maneuver in lockstep (shipped calibration unless ``--set`` overrides a 
 logs per period: the motion demand, the load estimate, the allocation f, the inverse tire's
 slip angle, the eq. (35) target, the steering target handed to eq. (24) and its
 two-degree-of-freedom split, the actuator model's state, the eq. (24) output and the
-limiter's output; the eq. (4) torque before and after the slip limiter and eq. (24). It
+limiter's output; the eq. (4) torque before and after the slip limiter, its split and
+eq. (24). It
 prints, per stage, the share of periods whose first difference reverses with both steps
 above the chatter thresholds (steer 0.05 deg, torque 5 N m, forces 5 N m / r, demand 50 N /
 50 N m), and per window the period-2 amplitude ``rms(x_k - (x_(k-1) + x_(k+1)) / 2)`` and
@@ -72,6 +73,8 @@ def _instrument() -> None:
         _rec("st_split", self._split_state.sum(axis=1) if self._split_started
              else steer_act_rad)
         _rec("s_o", self._est[1].copy() if self._flags[0] else steer_meas)
+        # the same for the torque targets (after the slip limiter)
+        _rec("tq_split", self._split_t_state.sum(axis=1) if self._split_t_started else slip)
         return tq, st
 
     controller.Controller.step = logged_step
@@ -141,7 +144,7 @@ def main() -> None:
     for i, w in enumerate(WHEELS):
         row = [f"fx*r {100 * chatter_share(L['f'][:, 2 * i] * r, tq_thr):5.1f}"]
         row += [f"{k} {100 * chatter_share(L[k][:, i], tq_thr):5.1f}"
-                for k in ("tq_in", "tq_slip", "tq_24", "cmd_t")]
+                for k in ("tq_in", "tq_slip", "tq_split", "tq_24", "cmd_t")]
         row.append(f"fy {100 * chatter_share(L['f'][:, 2 * i + 1], tq_thr / r):5.1f}")
         row.append(f"fz_hat {100 * chatter_share(L['fz_hat'][:, i], tq_thr / r):5.1f}")
         print(f"  torque {w}: " + " | ".join(row))
