@@ -67,12 +67,11 @@ def main() -> None:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for man in args.maneuvers:
-            speed = 60.0 if man == "circle" else 80.0
             for load in args.loads:
                 for sensors, seeds in (("ideal", [0]), ("realistic", args.seeds)):
                     for seed in seeds:
                         cfg = RunConfig(maneuver=man, mode="lockstep", sensors=sensors,
-                                        seed=seed, load=load, speed_kmh=speed)
+                                        seed=seed, load=load)
                         r = run_one(cfg, Path(tmp))
                         r.update(maneuver=man, sensors=sensors, seed=seed, load=load)
                         rows.append(r)

@@ -26,6 +26,7 @@ from dbc.validate import (
 )
 from sil.rig import outcome
 from sil.rig.config import RunConfig
+from sil.scenario.speeds import default_speed_kmh
 
 
 def _add_run_parser(sub: argparse._SubParsersAction) -> None:
@@ -115,7 +116,7 @@ def _usage_error(message: str) -> NoReturn:
 def run_config_from_args(args: argparse.Namespace) -> RunConfig:
     """The RunConfig of parsed ``sil run`` arguments (``sil sweep`` builds its points here
     too, so a check made here or in the parser applies to both)."""
-    speed = args.speed if args.speed is not None else (60.0 if args.maneuver == "circle" else 80.0)
+    speed = args.speed if args.speed is not None else default_speed_kmh(args.maneuver)
     if args.duration is not None and not (args.duration > 0.0 and math.isfinite(args.duration)):
         raise ValueError("--duration must be a positive number of seconds")
     cfg = RunConfig(maneuver=args.maneuver, constraint=args.constraint, load=args.load,

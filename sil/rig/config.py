@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+from sil.scenario.speeds import default_speed_kmh
+
 
 @dataclass(frozen=True)
 class RunConfig:
@@ -14,7 +16,9 @@ class RunConfig:
     steering: str = "ff"
     #: eq. (24) actuator-lag compensation: "auto" (with jd only), "on", "off"
     compensation: str = "auto"
-    speed_kmh: float = 80.0
+    #: None (the default): the maneuver's own speed (80 km/h; 60 for the circle), set on
+    #: construction, so a built config always holds a number
+    speed_kmh: float = None  # type: ignore[assignment]
     mu: float = 1.0
     vehicle: str = "default"
     actuators: str = "hardware"
@@ -32,6 +36,10 @@ class RunConfig:
     calibration: str = ""
     plant_fmu: str | None = None  # an FMI 2.0 co-simulation FMU in place of the native plant
     fmu_map: str | None = None  # its variable map (TOML); None: our own export's names
+
+    def __post_init__(self) -> None:
+        if self.speed_kmh is None:
+            object.__setattr__(self, "speed_kmh", default_speed_kmh(self.maneuver))
 
     @property
     def speed_mps(self) -> float:

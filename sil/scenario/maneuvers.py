@@ -36,6 +36,7 @@ import numpy as np
 
 from ecu.reference import PathReference, YawRateReference
 from sil.scenario.geometry import Lane, lane_excursion
+from sil.scenario.speeds import CIRCLE_SPEED_KMH, DEFAULT_SPEED_KMH
 
 #: Body dimensions assumed for cone checks (the paper gives none): width of a
 #: compact car with a 1.48 m track, and CG-to-bumper distances from a = 1.06 m,
@@ -44,7 +45,7 @@ BODY_WIDTH_M = 1.75
 BODY_FRONT_M = 1.90
 BODY_REAR_M = 2.30
 
-DEFAULT_SPEED_MPS = 80.0 / 3.6
+DEFAULT_SPEED_MPS = DEFAULT_SPEED_KMH / 3.6
 PATH_DS_M = 0.1
 _FINE_DX_M = 0.01
 
@@ -530,7 +531,7 @@ def build_slalom(
 
 
 def build_circle(
-    speed_mps: float = 60.0 / 3.6,
+    speed_mps: float = CIRCLE_SPEED_KMH / 3.6,
     radius_m: float = 50.0,
     lead_in_m: float = 20.0,
     entry_m: float = 20.0,

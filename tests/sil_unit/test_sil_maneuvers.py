@@ -312,3 +312,16 @@ def test_dlc_limit_refuses_stretching() -> None:
     assert isinstance(a, PathReference) and isinstance(b, PathReference)
     np.testing.assert_array_equal(a.y_m, b.y_m)
     assert "dlc-limit" in maneuvers.NAMES
+
+
+@pytest.mark.parametrize("name", maneuvers.NAMES)
+def test_a_run_config_drives_each_maneuver_at_the_speed_its_builder_uses(name: str) -> None:
+    """Oracle: the maneuver builder's own default speed (built without a speed), so a
+    RunConfig made in code, the CLI and the builder agree; the circle's 60 km/h keeps its
+    50 m radius at 0.57 g, inside the friction limit."""
+    from sil.rig.config import RunConfig
+
+    cfg = RunConfig(maneuver=name)
+    assert cfg.speed_mps == pytest.approx(build(name).speed_mps, rel=1e-12)
+    assert RunConfig(maneuver=name, speed_kmh=70.0).speed_kmh == 70.0
+    assert cfg.speed_kmh == (60.0 if name == "circle" else 80.0)
