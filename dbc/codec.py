@@ -1,8 +1,10 @@
 """Typed codec over vehicle.dbc: encoders with E2E, receivers with E2E/range/freshness checks.
 
 The DBC is loaded once (``database()``). Each message is pre-resolved into a ``FrameSpec``
-(cantools message, raw limits, scaling, Data ID register, which typed field each signal
-carries) so the per-frame path does no name lookups. Values are rounded to raw integers
+(raw limits, scaling, Data ID register, which typed field each signal carries; its cantools
+message on demand) so the per-frame path does no name lookups. The resolved specs are kept
+on disk (``dbc.spec_cache``): a process that finds them there neither imports cantools nor
+parses the DBC before its first frame. Values are rounded to raw integers
 here with ``round`` (half-even, as cantools does) and handed to cantools unscaled.
 
 Receiver rules (documented in docs/can.md):
@@ -38,10 +40,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import can
-import cantools
 import numpy as np
 
 from dbc.e2e import (  # COUNTER_INVALID and the CRC table: used by the compiled functions
@@ -53,6 +54,9 @@ from dbc.e2e import (  # COUNTER_INVALID and the CRC table: used by the compiled
     data_id_register,
 )
 from dbc.types import Commands, EcuMode, EcuStatus, Sensors, sensors_from_vector
+
+if TYPE_CHECKING:
+    import cantools
 
 DBC_PATH = Path(__file__).with_name("vehicle.dbc")
 
@@ -67,6 +71,8 @@ COUNTER_SIGNAL = "Counter"
 @cache
 def database() -> cantools.database.can.Database:
     """The vehicle DBC as a cantools Database, loaded once."""
+    import cantools
+
     db = cantools.database.load_file(str(DBC_PATH))
     if not isinstance(db, cantools.database.can.Database):
         raise TypeError(f"{DBC_PATH} is not a CAN database")
@@ -149,8 +155,12 @@ class FrameSpec:
     phase_ticks: int  # GenMsgStartDelayTime in control periods
     data_id: int
     crc_register: int
-    message: Any  # cantools Message
     signals: tuple[SignalSpec, ...]
+
+    @property
+    def message(self) -> Any:
+        """The cantools Message (loads the DBC on first use)."""
+        return database().get_message_by_name(self.name)
 
 
 def _raw_limits(sig: Any) -> tuple[int, int]:
@@ -189,15 +199,28 @@ def _build_spec(name: str, mapping: list[tuple[str, str, int | None]]) -> FrameS
         phase_ticks=delay_ms // CONTROL_PERIOD_MS,
         data_id=data_id,
         crc_register=data_id_register(data_id),
-        message=msg,
         signals=tuple(sigs),
     )
 
 
+_MAPS = {"sensor": _SENSOR_MAP, "command": _COMMAND_MAP, "status": _STATUS_MAP}
+
+
+def resolve_specs() -> dict[str, tuple[FrameSpec, ...]]:
+    """Every frame spec resolved from the DBC itself (no disk cache)."""
+    return {kind: tuple(_build_spec(n, m) for n, m in mapping.items())
+            for kind, mapping in _MAPS.items()}
+
+
 @cache
+def _all_specs() -> dict[str, tuple[FrameSpec, ...]]:
+    from dbc import spec_cache
+
+    return spec_cache.cached([DBC_PATH, Path(__file__)], resolve_specs)
+
+
 def _specs(kind: str) -> tuple[FrameSpec, ...]:
-    mapping = {"sensor": _SENSOR_MAP, "command": _COMMAND_MAP, "status": _STATUS_MAP}[kind]
-    return tuple(_build_spec(n, m) for n, m in mapping.items())
+    return _all_specs()[kind]
 
 
 def sensor_specs() -> tuple[FrameSpec, ...]:

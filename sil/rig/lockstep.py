@@ -17,6 +17,7 @@ import time
 import uuid
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import can
 from can.interfaces.virtual import VirtualBus
@@ -28,11 +29,12 @@ from ecu.reference import Reference
 from faults import FaultPlan, ForeignNode, overrun_hook, wrap_bus
 from plant import Plant, VehicleParams
 from plant.core import PlantCore, truth_table_for
-from plant.fmu.host import FmuPlant
 from sil.rig.config import RunConfig
 from sil.rig.records import BusLogWriter, RunRecords
 from sil.rig.rows import CycleRows
-from sil.scenario.metrics import percentiles
+
+if TYPE_CHECKING:
+    from plant.fmu.host import FmuPlant
 
 GC_PERIODS = 100  # lockstep cycles between two young-generation collections
 
@@ -189,6 +191,8 @@ def make_plant(cfg: RunConfig) -> Plant | FmuPlant:
     """The native plant, or the FMU behind the plant's seam when ``cfg.plant_fmu`` is set."""
     params = VehicleParams.load(cfg.vehicle)
     if cfg.plant_fmu:
+        from plant.fmu.host import FmuPlant
+
         return FmuPlant(cfg.plant_fmu, params, map_path=cfg.fmu_map, vx0=cfg.speed_mps,
                         mu=cfg.mu, actuators=cfg.actuators, sensors=cfg.sensors, seed=cfg.seed)
     return Plant(params, vx0=cfg.speed_mps, mu=cfg.mu, actuators=cfg.actuators,
@@ -326,6 +330,8 @@ def run_lockstep(
         if bus is not None:
             bus.shutdown()
     loop_wall_s = time.perf_counter() - t_wall
+    from sil.scenario.metrics import percentiles  # after the loop: off the start-up path
+
     step_us = ecu_rows.column("step_us")
     step_ms = percentiles((step_us * 1e-3).tolist() if step_us is not None
                           else (r["step_us"] * 1e-3 for r in ecu_rows))

@@ -11,13 +11,13 @@ import time
 import traceback
 from datetime import datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from dbc.validate import InputError
 from ecu import reference as reference_file
-from sil.rig import buscheck, outcome, records, validate
+from sil.rig import outcome, records, validate
 from sil.rig.config import RunConfig
 from sil.rig.outcome import Interrupts, catch_interrupts
-from sil.rig.plot_worker import PlotWorker
 from sil.rig.transport import (
     NETNS_ENV,
     Transport,
@@ -26,9 +26,12 @@ from sil.rig.transport import (
     netns_prefix,
 )
 from sil.rig.validate import build_maneuver  # noqa: F401  (also sil.rig.run.build_maneuver)
-from sil.scenario import metrics
-from sil.scenario.maneuvers import Maneuver
-from sil.scenario.trace import Trace
+
+if TYPE_CHECKING:  # the checks and metrics run after the loop: imported there, off start-up
+    from sil.rig import buscheck
+    from sil.rig.plot_worker import PlotWorker
+    from sil.scenario.maneuvers import Maneuver
+    from sil.scenario.trace import Trace
 
 FEEDBACK_KEYS = (
     "feedback_mismatch_cycles", "feedback_first_mismatch_s", "feedback_max_torque_excess_nm",
@@ -157,6 +160,8 @@ def run(cfg: RunConfig, out: Path | None = None, interface: str | None = None,
                 launcher_failure=f"{type(exc).__name__}: {exc} (launcher_error.txt)")
     raw.interrupted_by = stop.which or raw.interrupted_by
     wall_s = time.perf_counter() - t_wall
+    from sil.rig import buscheck
+
     trace = records.build_trace(raw.plant_rows, raw.ecu_rows)
     trace.to_csv(out / "trace.csv")
     bus = buscheck.check_blf(out / "bus.blf", frames_sent=frames_sent_total(raw))
@@ -201,6 +206,8 @@ def _exit_text(rc: int | None) -> str:
 def compose_summary(cfg: RunConfig, man: Maneuver, trace: Trace,
                     raw: records.RunRecords, bus: buscheck.BusCheck, transport_desc: str,
                     wall_s: float, out: Path) -> dict:
+    from sil.scenario import metrics
+
     ecu, plant = raw.ecu, raw.plant
     rcs = raw.return_codes
     killed = raw.killed
@@ -290,6 +297,8 @@ def compose_summary(cfg: RunConfig, man: Maneuver, trace: Trace,
 def _tracking(man: Maneuver, trace: Trace) -> dict:
     """Tracking metrics, or None for each with the reason when the run recorded too little
     (a process died during start-up, an early interrupt)."""
+    from sil.scenario import metrics
+
     if len(trace) >= 2:
         try:
             return metrics.summarize(man, trace)
