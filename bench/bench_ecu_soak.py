@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     plant_core.warm_up()
     bus = PlantLink(plant_core, clock)
     with tempfile.TemporaryDirectory() as tmp:
-        rows = None if args.no_rows else Path(tmp) / "ecu_rows.jsonl"
+        rows = None if args.no_rows else Path(tmp) / "ecu_rows.npy"
         runner = EcuRunner(core, bus, period_s=PERIOD_S, rows_path=rows, clock=clock,
                            sleep=clock.sleep)
         if args.gc == "rt":

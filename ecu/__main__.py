@@ -63,7 +63,8 @@ def build_parser() -> OneLineParser:
                         "on this bus, overrun:T_S:MS[:N], overrun-random:RATE:MS")
     p.add_argument("--fault-seed", type=int, default=1)
     p.add_argument("--stats-out", type=Path, help="write the ECU's summary JSON here at exit")
-    p.add_argument("--rows-out", type=Path, help="stream per-cycle internals here (JSON lines)")
+    p.add_argument("--rows-out", type=Path,
+                   help="stream per-cycle internals here (a row stream, .npy: docs/records.md)")
     return p
 
 

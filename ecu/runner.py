@@ -8,7 +8,6 @@ count), and the next release is the next future slot.
 
 from __future__ import annotations
 
-import json
 import math
 import signal
 import time
@@ -21,7 +20,8 @@ import numpy as np
 
 import dbc
 from dbc.codec import sensor_specs
-from ecu.node import EcuCore, cycle_row
+from ecu.cycle_record import CycleStream
+from ecu.node import EcuCore
 from ecu.rt import GcPauses, collect_if_idle
 from ecu.schedule import PeriodicSchedule
 
@@ -163,8 +163,9 @@ class EcuRunner:
         self.burst_wait_s = burst_wait_s
         self.burst_idle_s = burst_idle_s
         self.delay_hook = delay_hook
-        # Rows are streamed (flushed each 50 cycles) so a killed process still leaves its record.
-        self._rows_file = open(rows_path, "w") if rows_path is not None else None  # noqa: SIM115
+        # Rows are streamed (written each 50 cycles, after the cycle's frames are sent) so a
+        # killed process still leaves its record: ``ecu.cycle_record.CycleStream``.
+        self._rows = CycleStream(rows_path) if rows_path is not None else None
         self.clock = clock
         self.sleep = sleep
         self.cpu_clock = cpu_clock
@@ -361,16 +362,14 @@ class EcuRunner:
                 # with another clock gives no plausible figure and is left out
                 if fresh and 0.0 <= rx_to_compute_s < 1.0:
                     stats.rx_to_compute_ms.append(rx_to_compute_s * 1e3)
-            if self._rows_file is not None:
-                row = cycle_row(result, release.t_release_s, t_sent, overran)
-                row["rx_to_compute_ms"] = rx_to_compute_s * 1e3
-                row["complete_burst"] = burst_complete
-                if injected_s > 0.0:  # a test's fault: its cycle is found by this mark
-                    row["injected_delay_ms"] = injected_s * 1e3
-                    row["injected_at_s"] = release.t_release_s - t0  # the hook's own time
-                self._rows_file.write(json.dumps(row) + "\n")
-                if stats.cycles % 50 == 0:
-                    self._rows_file.flush()
+            if self._rows is not None:
+                # a test's injected delay marks its cycle (at the hook's own time)
+                injected = injected_s > 0.0
+                self._rows.append(result, release.t_release_s, t_sent, overran,
+                                  rx_to_compute_s * 1e3, burst_complete,
+                                  injected_s * 1e3 if injected else math.nan,
+                                  release.t_release_s - t0 if injected else math.nan)
+                self._rows.flush_due()
             self._take_queued()
             collect_if_idle(release.deadline_s - self.clock())
 
@@ -404,8 +403,8 @@ class EcuRunner:
         }
 
     def close(self) -> None:
-        if self._rows_file is not None:
-            self._rows_file.close()
+        if self._rows is not None:
+            self._rows.close()
 
 
 def install_signal_handlers(runner: EcuRunner) -> None:

@@ -59,7 +59,8 @@ def build_parser() -> OneLineParser:
                    help="TEST ONLY: frame-fault injection on this bus (the faults package)")
     p.add_argument("--fault-seed", type=int, default=1)
     p.add_argument("--stats-out", type=Path)
-    p.add_argument("--rows-out", type=Path, help="ground truth, one JSON line per 10 ms")
+    p.add_argument("--rows-out", type=Path,
+                   help="ground truth, one record per 10 ms (a row stream, .npy: docs/records.md)")
     return p
 
 

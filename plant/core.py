@@ -19,6 +19,7 @@ import can
 import numpy as np
 
 import dbc
+from dbc.rowstream import RowStreamWriter
 from dbc.types import Sensors
 from plant.intake import CommandIntake
 
@@ -52,6 +53,19 @@ class RowTable(Sequence[dict]):
         self._block_rows = block_rows
         self._blocks: list[np.ndarray] = []
         self._n = 0
+
+    @classmethod
+    def from_values(cls, layout: Sequence[tuple[str, int]], values: np.ndarray,
+                    bools: Sequence[str] = ()) -> RowTable:
+        """A table over an (n, width) float64 array of rows (one block, no copy), e.g.
+        a row stream read back (``dbc.rowstream.read``)."""
+        table = cls(layout, bools=bools, block_rows=max(1, values.shape[0]))
+        if values.ndim != 2 or values.shape[1] != table.width:
+            raise ValueError(f"rows of width {table.width} expected, got {values.shape}")
+        if values.shape[0]:
+            table._blocks = [np.asarray(values, dtype=float)]
+            table._n = values.shape[0]
+        return table
 
     def new_row(self) -> np.ndarray:
         """The next row (uninitialised: the caller fills every field)."""
@@ -147,7 +161,7 @@ class PlantCore:
         clock: Callable[[], float] = time.monotonic,
         command_timeout_s: float = 0.05,
         on_row: RowSink | None = None,
-        truth_table: RowTable | None = None,
+        truth_table: RowTable | RowStreamWriter | None = None,
     ) -> None:
         self.plant = plant
         self.intake = CommandIntake(timeout_s=command_timeout_s, clock=clock)

@@ -15,7 +15,8 @@ from pathlib import Path
 import can
 
 import dbc
-from plant.core import PlantCore, PlantModel
+from dbc.rowstream import RowStreamWriter
+from plant.core import PlantCore, PlantModel, truth_row_layout, truth_table_for
 
 
 def _jsonable(value: object) -> object:
@@ -38,10 +39,19 @@ class PlantNode:
         self.bus = bus
         self.period_s = period_s
         self.clock = clock
-        # Rows are streamed (and flushed each 0.5 s) so a killed process still leaves its record.
-        self._rows_file = open(rows_path, "w") if rows_path is not None else None  # noqa: SIM115
+        # Rows are streamed (written each 0.5 s, after the publication's frames are sent) so
+        # a killed process still leaves its record: a row stream of the truth rows
+        # (``dbc.rowstream``), or for a plant without a flat truth row (an FMU) JSON lines
+        # beside it (``<rows_path stem>.jsonl``).
+        self._truth: RowStreamWriter | None = None
+        self._rows_file = None
+        if rows_path is not None and truth_table_for(plant) is not None:
+            self._truth = RowStreamWriter(rows_path, truth_row_layout())
+        elif rows_path is not None:
+            self._rows_file = open(rows_path.with_suffix(".jsonl"), "w")  # noqa: SIM115
         self.core = PlantCore(plant, clock=clock, command_timeout_s=command_timeout_s,
-                              on_row=self._write_row if self._rows_file is not None else None)
+                              on_row=self._write_row if self._rows_file is not None else None,
+                              truth_table=self._truth)
         self.plant = plant
         self.intake = self.core.intake
         self.frames_sent = 0
@@ -62,6 +72,8 @@ class PlantNode:
         for frame in self.core.publish(t_mono):
             self.bus.send(frame)
             self.frames_sent += 1
+        if self._truth is not None:
+            self._truth.flush_due()
 
     def run(self, duration_s: float | None = None) -> None:
         """Publish every period until ``duration_s`` of sim time or stop()."""
@@ -90,6 +102,8 @@ class PlantNode:
                                       "late_publications": self.late_publications}
 
     def close(self, stats_path: Path | None, extra: dict | None = None) -> None:
+        if self._truth is not None:
+            self._truth.close()
         if self._rows_file is not None:
             self._rows_file.close()
         if stats_path is not None:

@@ -24,7 +24,7 @@ import json
 import math
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -58,14 +58,18 @@ def exit_code_table() -> str:
     return "\n".join(f"  {code:3d}  {EXIT_CODES[code]}" for code in order)
 
 
-def invalid_reasons(summary: dict, ecu_rows: list[dict]) -> list[str]:
-    """Why a run's results cannot be judged (empty: valid)."""
+def invalid_reasons(summary: dict, ecu_rows: Sequence[dict]) -> list[str]:
+    """Why a run's results cannot be judged (empty: valid). Rows kept as columns give
+    their modes as a list (``modes``): no dict per row is made."""
     reasons = []
     bus = summary["bus_check"]
     if bus["frames"] == 0 or bus["sensor_frames"] == 0 or bus["command_frames"] == 0:
         reasons.append(f"no_traffic: {bus['frames']} frames in the bus log "
                        f"({bus['sensor_frames']} sensor, {bus['command_frames']} command)")
-    if not any(r.get("mode") not in ("startup", None) for r in ecu_rows):
+    modes = getattr(ecu_rows, "modes", None)
+    if modes is None:
+        modes = [r.get("mode") for r in ecu_rows]
+    if not any(m not in ("startup", None) for m in modes):
         reasons.append("ecu_never_left_startup")
     lost = bus.get("frames_lost_in_log")
     if lost:

@@ -172,12 +172,12 @@ def run_processes(
     rcvbuf = _enlarge_receive_buffer(logger_bus)
     ecu_cmd = [py, "-m", "ecu", *transport.process_args(), "--reference", str(reference_path),
                *cfg.ecu_args(), "--stats-out", str(out / "ecu_stats.json"),
-               "--rows-out", str(out / "ecu_rows.jsonl"), "--duration", f"{duration_s:.3f}"]
+               "--rows-out", str(out / "ecu_rows.npy"), "--duration", f"{duration_s:.3f}"]
     for spec in plan.process_specs("ecu"):  # each process applies the faults of its role
         ecu_cmd += ["--fault", spec]
     plant_cmd = [py, "-m", "plant", *transport.process_args(), *cfg.plant_args(),
                  "--duration", f"{duration_s:.3f}", "--stats-out", str(out / "plant_stats.json"),
-                 "--rows-out", str(out / "plant_rows.jsonl")]
+                 "--rows-out", str(out / "plant_rows.npy")]
     for spec in plan.process_specs("plant"):
         plant_cmd += ["--fault", spec]
     (out / "commands.json").write_text(json.dumps({"ecu": ecu_cmd, "plant": plant_cmd}, indent=1))

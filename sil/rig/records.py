@@ -25,7 +25,9 @@ import can
 import numpy as np
 from can.io import blf as _blf
 
-from plant.core import RowTable
+from dbc import rowstream
+from plant.core import RowTable, truth_row_layout
+from sil.rig.rows import CycleRows
 from sil.scenario.trace import AFV_VERTICES, WHEEL_NAMES, Trace
 
 _PLANT_SCALARS = {
@@ -227,8 +229,8 @@ class RunRecords:
             except ValueError:  # cut short by a kill while it was written
                 sides[name] = {}
         return cls(
-            plant_rows=read_jsonl(out / "plant_rows.jsonl"),
-            ecu_rows=read_jsonl(out / "ecu_rows.jsonl"),
+            plant_rows=read_plant_rows(out),
+            ecu_rows=read_ecu_rows(out),
             ecu=sides["ecu"],
             plant=sides["plant"],
             frames_logged=int(launcher.get("frames_logged", 0)),
@@ -245,6 +247,35 @@ class RunRecords:
         """Processes that exited with an error and were not killed by a fault."""
         return [name for name, rc in self.return_codes.items()
                 if rc not in (0, None) and name not in self.killed]
+
+
+def read_plant_rows(out: Path) -> Sequence[dict]:
+    """The plant process's truth rows: its row stream ``plant_rows.npy`` as a RowTable
+    (every whole record), else JSON lines ``plant_rows.jsonl`` (an FMU plant, a run
+    recorded before the stream), else none."""
+    path = out / "plant_rows.npy"
+    if path.exists():
+        try:
+            layout, values = rowstream.read(path)
+        except (ValueError, SyntaxError):  # killed before its header was whole
+            return []
+        if layout != truth_row_layout():
+            raise ValueError(f"{path}: not a truth row stream of this plant's layout")
+        return RowTable.from_values(layout, values, bools=("failsafe",))
+    return read_jsonl(out / "plant_rows.jsonl")
+
+
+def read_ecu_rows(out: Path) -> Sequence[dict]:
+    """The ECU process's cycle rows: its stream ``ecu_rows.npy`` (with its events file) as
+    CycleRows, else JSON lines ``ecu_rows.jsonl`` (a run recorded before the stream)."""
+    path = out / "ecu_rows.npy"
+    if path.exists():
+        try:
+            rowstream.read_header(path)
+        except (ValueError, SyntaxError):  # killed before its header was whole
+            return []
+        return CycleRows.from_stream(path)
+    return read_jsonl(out / "ecu_rows.jsonl")
 
 
 def read_jsonl(path: Path) -> list[dict]:

@@ -13,40 +13,103 @@ of ``cycle_row`` dicts for the rest of the run, so no record is ever lost or cha
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, overload
 
 import numpy as np
 
+from dbc import rowstream
+from ecu.cycle_record import (
+    CYCLE_LAYOUT,
+    MAX_POLYGON_VERTICES,  # noqa: F401  (also sil.rig.rows.MAX_POLYGON_VERTICES)
+    MODE_CODES,
+    REALTIME_LAYOUT,
+    events_path,
+    fill,
+    text_fields,
+)
 from ecu.node import CycleResult, cycle_row
 from plant.core import RowTable
 
-MAX_POLYGON_VERTICES = 24  # per wheel; polygons with more take the dict path
-
-_LAYOUT: tuple[tuple[str, int], ...] = (
-    ("t_mono_s", 0), ("t_sent_s", 0), ("overrun", 0), ("step_us", 0), ("blocked", 0),
-    ("has_output", 0), ("demand", 3), ("achieved", 3), ("f_alloc", 8), ("fz_hat", 4),
-    ("solver_status", 0), ("solver_iterations", 0), ("lateral_error_m", 0),
-    ("heading_error_rad", 0), ("ref_yaw_rate_rad_s", 0), ("s_m", 0),
-    ("steer_target_rad", 4), ("slip_angle_cmd_rad", 4), ("polygon_vertices", 0),
-    ("polygons", 4 * MAX_POLYGON_VERTICES * 2), ("has_commands", 0), ("torque_cmd_nm", 4),
-    ("steer_cmd_rad", 4),
-)
 _DIAG_SCALARS = ("lateral_error_m", "heading_error_rad", "ref_yaw_rate_rad_s", "s_m")
+_MODE_NAMES = {code: name for name, code in MODE_CODES.items()}
 
 
 class CycleRows(Sequence[dict]):
     """The ECU rows of one lockstep run (see the module docstring)."""
 
     def __init__(self) -> None:
-        self._table = RowTable(_LAYOUT)
-        self._at = {name: self._table._slices[name][0] for name, _ in _LAYOUT}
+        self._table = RowTable(CYCLE_LAYOUT)
+        self._at = {name: self._table._slices[name][0] for name, _ in CYCLE_LAYOUT}
         self._modes: list[Any] = []
         self._fallbacks: list[Any] = []
         self._faults: list[Any] = []
         self._errors: list[Any] = []
         self._checked: set[tuple[bool, bool, bool]] = set()
         self._dicts: list[dict] | None = None  # the plain-list form, once a cycle differed
+        self._realtime = False  # rows of the real-time ECU's stream (their extra fields)
+
+    @classmethod
+    def from_stream(cls, path: Path) -> CycleRows:
+        """The real-time ECU's records (``ecu.cycle_record.CycleStream``): the row stream
+        read as columns (every whole record) and its events file; ``rows[i]`` is the dict
+        the ECU's JSON rows held (``cycle_row`` plus its receive and burst fields)."""
+        layout, values = rowstream.read(path)
+        if layout != REALTIME_LAYOUT:
+            raise ValueError(f"{path}: not an ECU cycle stream of this layout")
+        rows = cls()
+        n = values.shape[0]
+        table = RowTable.from_values(REALTIME_LAYOUT, values)
+        rows._table = table
+        rows._at = {name: table._slices[name][0] for name, _ in REALTIME_LAYOUT}
+        rows._realtime = True
+        codes = values[:, rows._at["mode"]]
+        rows._modes = [_MODE_NAMES.get(int(c)) if c == c else None for c in codes.tolist()]
+        text: list[Any] = [None] * n
+        whole: dict[int, dict] = {}
+        ev_path = events_path(path)
+        lines = ev_path.read_text().splitlines() if ev_path.exists() else []
+        marks: list[tuple[int, Any]] = []
+        for k, line in enumerate(lines):
+            try:
+                ev = json.loads(line)
+            except ValueError:
+                if k == len(lines) - 1:  # cut short by a kill
+                    break
+                raise
+            if "row" in ev:
+                whole[int(ev["cycle"])] = ev["row"]
+            else:
+                t = ev["text"]
+                marks.append((int(ev["cycle"]), None if t is None else
+                              (t["fallback"], tuple(t["sensor_faults"]), tuple(t["errors"]))))
+        for k, (start, value) in enumerate(marks):
+            stop = marks[k + 1][0] if k + 1 < len(marks) else n
+            text[start:stop] = [value] * max(0, min(stop, n) - start)
+        rows._fallbacks = [None if t is None else t[0] for t in text]
+        rows._faults = [None if t is None else t[1] for t in text]
+        rows._errors = [None if t is None else t[2] for t in text]
+        if any(i < n for i in whole):  # a cycle the record could not hold: the dict form
+            rows._dicts = [whole.get(i) or rows[i] for i in range(n)]
+            for i in range(n):
+                if i in whole:
+                    rows._dicts[i] |= rows._realtime_fields(i)
+        return rows
+
+    def _realtime_fields(self, index: int) -> dict:
+        """The fields the real-time ECU adds to ``cycle_row``, as its JSON rows held them."""
+        t = self._table
+        row = t._blocks[index // t._block_rows][index % t._block_rows]
+        at = self._at
+        out: dict = {"rx_to_compute_ms": float(row[at["rx_to_compute_ms"]]),
+                     "complete_burst": bool(row[at["complete_burst"]])}
+        delay = float(row[at["injected_delay_ms"]])
+        if delay == delay:
+            out["injected_delay_ms"] = delay
+            out["injected_at_s"] = float(row[at["injected_at_s"]])
+        return out
 
     def append(self, result: CycleResult, t_release_s: float, t_sent_s: float,
                overran: bool) -> None:
@@ -70,62 +133,12 @@ class CycleRows(Sequence[dict]):
         """Fill the next row; its kind, or None when it does not fit the layout."""
         r = self._table.new_row()
         r.fill(np.nan)  # fields a cycle lacks stay NaN
-        at = self._at
-        r[at["t_mono_s"]] = t_release_s
-        r[at["t_sent_s"]] = t_sent_s
-        r[at["overrun"]] = overran
-        r[at["step_us"]] = result.step_us
-        r[at["blocked"]] = result.blocked
         self._modes.append(result.mode.value)
-        out = result.output
-        fits = True
-        has_poly = False
-        if out is not None:
-            d = out.diagnostics
-            r[at["has_output"]] = 1.0
-            i = at["demand"]
-            r[i : i + 3] = d.demand
-            r[i + 3 : i + 6] = d.achieved
-            r[i + 6 : i + 14] = d.f_alloc
-            r[i + 14 : i + 18] = d.fz_hat
-            i = at["solver_status"]
-            r[i] = d.solver_status
-            r[i + 1] = d.solver_iterations
-            r[i + 2] = d.e_y_m
-            r[i + 3] = d.e_phi_rad
-            r[i + 4] = d.yaw_rate_ref_rad_s
-            r[i + 5] = d.s_m
-            r[i + 6 : i + 10] = d.steer_target_rad
-            r[i + 10 : i + 14] = d.slip_angle_rad
-            self._fallbacks.append(d.fallback)
-            self._faults.append(d.sensor_faults)
-            self._errors.append(d.errors)
-            if d.polygons is not None:
-                poly = np.asarray(d.polygons)
-                k = poly.shape[1] if poly.ndim == 3 else -1
-                if poly.shape != (4, k, 2) or k > MAX_POLYGON_VERTICES:
-                    fits = False
-                else:
-                    has_poly = True
-                    r[at["polygon_vertices"]] = k
-                    i = at["polygons"]
-                    r[i : i + 8 * k] = poly.reshape(-1)
-            if not has_poly:
-                r[at["polygon_vertices"]] = -1.0
-        else:
-            r[at["has_output"]] = 0.0
-            self._fallbacks.append(None)
-            self._faults.append(None)
-            self._errors.append(None)
-        cmd = result.commands
-        if cmd is not None:
-            r[at["has_commands"]] = 1.0
-            i = at["torque_cmd_nm"]
-            r[i : i + 4] = cmd.torque_nm
-            r[i + 4 : i + 8] = cmd.steer_rad
-        else:
-            r[at["has_commands"]] = 0.0
-        return (out is not None, has_poly, cmd is not None) if fits else None
+        text = text_fields(result)
+        self._fallbacks.append(None if text is None else text[0])
+        self._faults.append(None if text is None else text[1])
+        self._errors.append(None if text is None else text[2])
+        return fill(r, result, t_release_s, t_sent_s, overran)
 
     def __len__(self) -> int:
         return len(self._dicts) if self._dicts is not None else len(self._table)
@@ -191,4 +204,6 @@ class CycleRows(Sequence[dict]):
             i = at["torque_cmd_nm"]
             row["torque_cmd_nm"] = r[i : i + 4].tolist()
             row["steer_cmd_rad"] = r[i + 4 : i + 8].tolist()
+        if self._realtime:
+            row |= self._realtime_fields(index)
         return row

@@ -28,7 +28,8 @@ FREE_LENGTH = ("circle", "step-yaw")
 
 RECORD_FILES = (
     "summary.json", "bus.blf", "trace.csv", "reference.json", "ecu_stats.json",
-    "plant_stats.json", "ecu_rows.jsonl", "plant_rows.jsonl", "realtime_raw.json",
+    "plant_stats.json", "ecu_rows.jsonl", "plant_rows.jsonl", "ecu_rows.npy",
+    "ecu_rows.events.jsonl", "plant_rows.npy", "realtime_raw.json",
     "commands.json", "ecu.log", "plant.log", "ecu.stderr", "plant.stderr", "path.png",
     "yaw_rate.png", "friction_plane.png",
 )

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import pytest
 
+from dbc import rowstream
+from sil.rig import records
 from sil.rig.config import RunConfig
 from sil.rig.run import run
 
@@ -106,8 +108,8 @@ def test_signal_to_the_launcher_alone_stops_both_within_2_s(sig, code, tmp_path)
     proc = _launch(out)
     try:
         # running: the ECU has written rows (it flushes every 50 cycles)
-        _wait_for(lambda: (out / "ecu_rows.jsonl").exists()
-                  and (out / "ecu_rows.jsonl").stat().st_size > 0, 90, "ECU rows")
+        _wait_for(lambda: (out / "ecu_rows.npy").exists()
+                  and rowstream.read_header(out / "ecu_rows.npy")[2] > 0, 90, "ECU rows")
         assert _procs(out, "ecu") and _procs(out, "plant")
         t_sig = time.monotonic()
         os.kill(proc.pid, sig)
@@ -148,7 +150,7 @@ def test_in_limit_hijack_over_the_real_bus_is_caught(tmp_path: Path) -> None:
     assert s["safe_state_entered"] and s["safe_state_reason"] == "command_feedback"
     assert s["foreign_command_frames_valid_e2e"] > 100
     assert s["own_command_echoes"] > 0 or s["transport"].startswith("socketcan")
-    rows = [json.loads(line) for line in (tmp_path / "ecu_rows.jsonl").read_text().splitlines()]
+    rows = list(records.read_ecu_rows(tmp_path))
     t0 = rows[0]["t_mono_s"]
     first_safe = next(r["t_mono_s"] - t0 for r in rows if r["mode"] == "safe")
     assert 1.0 < first_safe < 1.3  # 10 mismatch cycles after the takeover, with bus jitter

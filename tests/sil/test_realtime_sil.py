@@ -13,7 +13,7 @@ import json
 
 import pytest
 
-from sil.rig import buscheck
+from sil.rig import buscheck, records
 from sil.rig.config import RunConfig
 from sil.rig.run import deterministic_view, run
 
@@ -91,7 +91,7 @@ def test_lockstep_repeats_are_identical(dlc_lockstep, tmp_path) -> None:
 
 def _rows(out) -> list[dict]:
     """The ECU's cycle rows with ``t_rel``: release time since its first cycle."""
-    rows = [json.loads(line) for line in (out / "ecu_rows.jsonl").read_text().splitlines()]
+    rows = list(records.read_ecu_rows(out))
     t0 = rows[0]["t_mono_s"]
     return [r | {"t_rel": r["t_mono_s"] - t0} for r in rows]
 
