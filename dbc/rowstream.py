@@ -120,7 +120,7 @@ class RowStreamWriter:
         """Write every buffered record, then the header's new record count."""
         if self._fd < 0 or not self._pending:
             return
-        view = memoryview(self._buf[: self._pending]).cast("B")
+        view = memoryview(self._buf[: self._pending].data).cast("B")
         while view:
             view = view[os.write(self._fd, view):]
         self._written += self._pending

@@ -73,6 +73,48 @@ def build_qp(
 
 
 @njit(cache=True)
+def add_move_term(
+    fp: np.ndarray, scale_prev: np.ndarray, scale: np.ndarray, normals: np.ndarray,
+    offsets: np.ndarray, move_w: float, move_u0: float, move_k: float, P: np.ndarray,
+    c: np.ndarray,
+) -> None:
+    """The move-suppression term added to P and c (:func:`.objectives.move_term`, the same
+    arithmetic): per wheel, anchor a = fp / scale_prev, weight from its utilisation |a|,
+    n the normal of the half-plane nearest to a, block r (I - (1 - k) n n') around a."""
+    if move_w <= 0.0:
+        return
+    k_rows = normals.shape[1]
+    for w in range(4):
+        j = 2 * w
+        s_prev = scale_prev[j] if scale_prev[j] > 0.0 else scale[j]
+        ax = fp[j] / s_prev
+        ay = fp[j + 1] / s_prev
+        best = math.inf
+        ib = 0
+        for i in range(k_rows):
+            sl = offsets[w, i] - (normals[w, i, 0] * ax + normals[w, i, 1] * ay)
+            if sl < best:
+                best = sl
+                ib = i
+        p = math.hypot(ax, ay)
+        g = min(max((p - move_u0) / (1.0 - move_u0), 0.0), 1.0)
+        r = move_w * g
+        if r > 0.0:
+            nx = normals[w, ib, 0]
+            ny = normals[w, ib, 1]
+            off = 1.0 - move_k
+            bxx = r * (1.0 - off * nx * nx)
+            bxy = r * (0.0 - off * nx * ny)
+            byy = r * (1.0 - off * ny * ny)
+            P[j, j] += 2.0 * bxx
+            P[j, j + 1] += 2.0 * bxy
+            P[j + 1, j] += 2.0 * bxy
+            P[j + 1, j + 1] += 2.0 * byy
+            c[j] -= 2.0 * (bxx * ax + bxy * ay)
+            c[j + 1] -= 2.0 * (bxy * ax + byy * ay)
+
+
+@njit(cache=True)
 def _finite_or(v: float, default: float) -> float:
     return v if math.isfinite(v) else default
 

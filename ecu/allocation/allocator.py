@@ -26,7 +26,7 @@ import numpy as np
 from ecu.calibration import Calibration
 from ecu.numeric import all_finite
 
-from ._qp_kernel import assemble_rows, sanitise_and_build_qp
+from ._qp_kernel import add_move_term, assemble_rows, sanitise_and_build_qp
 from .afv import AfvConstraint
 from .constraints import (
     BoxConstraint,
@@ -156,6 +156,17 @@ class Allocator:
         self._G = np.zeros((m, 8), order="F")
         self._h = np.zeros(m)
         self._scale = np.ones(8)
+        # the previous cycle's scale mu Fz_hat (0: none yet), for the move-suppression
+        # anchor f_prev / scale_prev (the previous utilisation)
+        self._scale_prev = np.zeros(8)
+        self._solved_once = False
+        if not (cal.alloc_move_weight >= 0.0 and 0.0 <= cal.alloc_move_util_start < 1.0
+                and 0.0 <= cal.alloc_move_radial_share <= 1.0):
+            raise ValueError("alloc_move_weight must be >= 0, alloc_move_util_start in [0, 1) "
+                             "and alloc_move_radial_share in [0, 1]")
+        self._move_w = float(cal.alloc_move_weight)
+        self._move_u0 = float(cal.alloc_move_util_start)
+        self._move_k = float(cal.alloc_move_radial_share)
         self._tau = np.zeros(8)
         self._u_prev = np.zeros(8)
         self._d = np.zeros(3)
@@ -205,6 +216,9 @@ class Allocator:
         # input guards, effectiveness_matrix, force_time_constants and objective.build in
         # one kernel
         obj = self.objective
+        if self._solved_once:
+            self._scale_prev[:] = scale
+        self._solved_once = True
         sanitise_and_build_qp(
             d_in, steer_in, fz_in, fp_in, mu, vx, self._fz_min, self._a, self._b, self._track,
             self._dinv, self._relax_x, self._relax_y, *self._taus, self._brake_from_n, obj.q,
@@ -213,6 +227,9 @@ class Allocator:
         cs = self.constraint
         cs.prepare(fz, mu, inputs)
         self._assemble_constraints()
+        # move suppression on wheels at their bound (objectives.move_term)
+        add_move_term(self._fp, self._scale_prev, scale, cs.normals, cs.offsets,
+                      self._move_w, self._move_u0, self._move_k, self._P, self._c)
         t1 = time.perf_counter()
 
         total_iter = 0

@@ -110,6 +110,14 @@ class Calibration:
     # encoder beyond what the wheel dynamics explain (ecu.estimation.WheelSpeedObserver;
     # 0: the encoder as it is)
     alloc_afv_wheel_speed_tau_s: float = 0.0
+    # move suppression of the allocation (ecu.allocation.objectives): scaled weight of
+    # ||u_w - u_prev_w||^2 on a wheel whose previous allocation uses more than
+    # alloc_move_util_start of mu Fz_hat, rising linearly to the full weight at 1 (0: off)
+    alloc_move_weight: float = 0.0
+    alloc_move_util_start: float = 0.9
+    # share of the radial direction (towards or away from the friction circle) in that term:
+    # 1 = every direction alike, 0 = only the slide along the bound
+    alloc_move_radial_share: float = 1.0
     # control core extensions (ecu-control), appended with defaults
     heading_kp: float = 1.0  # 1/s, heading term added to the yaw-rate reference of eq. (15)
     # s, residual lag the eq. (24) compensation leaves the steering / torque actuators
@@ -124,6 +132,15 @@ class Calibration:
     # the slow part is compensated, the rest goes through the declared lag as it would
     # uncompensated (0: the whole target compensated, the paper's eq. 24; ecu.actuation)
     compensation_steer_split_s: float = 0.0
+    # the same split for the torque targets (lag of the motor or, beyond the motor's
+    # regenerative capacity, of the friction brake; 0: the whole target compensated)
+    compensation_torque_split_s: float = 0.0
+    # periods over which a reversal of the steering / torque command is judged on the
+    # declared actuator model: the command turns back only if that brings the model closer
+    # to the target extrapolated at its own rate than holding the last command (0: every
+    # reversal eq. 24 asks for; ecu.actuation.ActuationReference.keeps_direction)
+    compensation_steer_reversal_periods: int = 0
+    compensation_torque_reversal_periods: int = 0
     # highest utilisation |f| / (mu Fz_hat) the inverse tire turns into a slip angle
     inverse_util_max: float = 1.0
     # s, first-order low-pass of the wheel-load estimate (ecu.controller; 0: none)
@@ -263,9 +280,18 @@ _POSITIVE = {
 }
 
 
+_FRACTION_BELOW_ONE = {"alloc_move_util_start"}
+_FRACTION = {"alloc_move_radial_share"}
+
+
 def _range_of(field_name: str) -> Range:
     """Admitted range of a calibration value (in the file's units): positive physical
-    sizes, signed gradients, everything else non-negative; always finite."""
+    sizes, signed gradients, fractions below one, everything else non-negative; always
+    finite."""
+    if field_name in _FRACTION_BELOW_ONE:
+        return Range(0.0, 1.0, hi_open=True)
+    if field_name in _FRACTION:
+        return Range(0.0, 1.0)
     if field_name in _SIGNED:
         return ANY_FINITE
     return POSITIVE if field_name in _POSITIVE else NON_NEGATIVE
