@@ -115,6 +115,55 @@ def add_move_term(
 
 
 @njit(cache=True)
+def add_null_term(ms: np.ndarray, null_w: float, P: np.ndarray) -> None:
+    """The null-space workload term added to P (:func:`.objectives.null_term`, the same
+    arithmetic): P += 2 w (I - ms' (ms ms')^-1 ms), the projector onto null(ms), with the
+    3 x 3 Gram matrix inverted by its adjugate. Nothing is added for w <= 0 or a Gram
+    matrix that is not numerically positive definite."""
+    if null_w <= 0.0:
+        return
+    g00 = 0.0
+    g01 = 0.0
+    g02 = 0.0
+    g11 = 0.0
+    g12 = 0.0
+    g22 = 0.0
+    for j in range(ms.shape[1]):
+        x = ms[0, j]
+        y = ms[1, j]
+        z = ms[2, j]
+        g00 += x * x
+        g01 += x * y
+        g02 += x * z
+        g11 += y * y
+        g12 += y * z
+        g22 += z * z
+    a00 = g11 * g22 - g12 * g12
+    a01 = g02 * g12 - g01 * g22
+    a02 = g01 * g12 - g02 * g11
+    a11 = g00 * g22 - g02 * g02
+    a12 = g01 * g02 - g00 * g12
+    a22 = g00 * g11 - g01 * g01
+    det = g00 * a00 + g01 * a01 + g02 * a02
+    if not (det > 1e-12 * (g00 * g11 * g22) and math.isfinite(det)):
+        return
+    inv = 1.0 / det
+    n = ms.shape[1]
+    for i in range(n):
+        xi = ms[0, i]
+        yi = ms[1, i]
+        zi = ms[2, i]
+        # row i of ms' Gram^-1
+        t0 = (a00 * xi + a01 * yi + a02 * zi) * inv
+        t1 = (a01 * xi + a11 * yi + a12 * zi) * inv
+        t2 = (a02 * xi + a12 * yi + a22 * zi) * inv
+        for j in range(n):
+            proj = t0 * ms[0, j] + t1 * ms[1, j] + t2 * ms[2, j]
+            P[i, j] -= 2.0 * null_w * proj
+        P[i, i] += 2.0 * null_w
+
+
+@njit(cache=True)
 def _finite_or(v: float, default: float) -> float:
     return v if math.isfinite(v) else default
 

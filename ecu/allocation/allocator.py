@@ -26,7 +26,7 @@ import numpy as np
 from ecu.calibration import Calibration
 from ecu.numeric import all_finite
 
-from ._qp_kernel import add_move_term, assemble_rows, sanitise_and_build_qp
+from ._qp_kernel import add_move_term, add_null_term, assemble_rows, sanitise_and_build_qp
 from .afv import AfvConstraint
 from .constraints import (
     BoxConstraint,
@@ -167,6 +167,9 @@ class Allocator:
         self._move_w = float(cal.alloc_move_weight)
         self._move_u0 = float(cal.alloc_move_util_start)
         self._move_k = float(cal.alloc_move_radial_share)
+        if not cal.alloc_null_weight >= 0.0:
+            raise ValueError("alloc_null_weight must be >= 0")
+        self._null_w = float(cal.alloc_null_weight)
         self._tau = np.zeros(8)
         self._u_prev = np.zeros(8)
         self._d = np.zeros(3)
@@ -224,6 +227,8 @@ class Allocator:
             self._dinv, self._relax_x, self._relax_y, *self._taus, self._brake_from_n, obj.q,
             obj.rho, obj.rate_gain, self._d, self._steer, fz, self._fp,
             M, self._ms, self._ds, scale, u_prev, self._tau, self._P, self._c)
+        # workload on the demand's null space (objectives.null_term)
+        add_null_term(self._ms, self._null_w, self._P)
         cs = self.constraint
         cs.prepare(fz, mu, inputs)
         self._assemble_constraints()

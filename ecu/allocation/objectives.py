@@ -151,3 +151,19 @@ def move_term(f_prev: np.ndarray, scale_prev: np.ndarray, scale: np.ndarray,
             B = r * (np.eye(2) - (1.0 - radial_share) * np.outer(n, n))
             P[j:j + 2, j:j + 2] += 2.0 * B
             c[j:j + 2] -= 2.0 * (B @ a)
+
+
+def null_term(m_scaled: np.ndarray, null_weight: float, P: np.ndarray) -> None:
+    """Add the null-space workload term to P (8, 8) in place (readable reference of
+    ``_qp_kernel.add_null_term``).
+
+    The term is w ||N'u||^2 = w u' (I - M~^+ M~) u, N an orthonormal basis of null(M~):
+    a workload weight that acts only on the force distributions the demand does not see
+    (M~ N = 0), so the demand tracking and the unconstrained J_z optimum (which lies in
+    M~'s row space) are untouched, while the flat set of a saturated allocation gets a
+    curvature w instead of rho. Not in the paper; w = 0 is the paper's objective.
+    """
+    if null_weight <= 0.0:
+        return
+    n = np.linalg.svd(m_scaled)[2][m_scaled.shape[0]:].T  # (8, 5) orthonormal null basis
+    P += 2.0 * null_weight * (n @ n.T)

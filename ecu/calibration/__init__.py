@@ -118,6 +118,9 @@ class Calibration:
     # share of the radial direction (towards or away from the friction circle) in that term:
     # 1 = every direction alike, 0 = only the slide along the bound
     alloc_move_radial_share: float = 1.0
+    # scaled weight of the workload in the null space of the effectiveness matrix
+    # (ecu.allocation.objectives.null_term; 0: the paper's objective)
+    alloc_null_weight: float = 0.0
     # control core extensions (ecu-control), appended with defaults
     heading_kp: float = 1.0  # 1/s, heading term added to the yaw-rate reference of eq. (15)
     # s, residual lag the eq. (24) compensation leaves the steering / torque actuators
