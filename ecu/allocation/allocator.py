@@ -131,7 +131,9 @@ class Allocator:
         self.constraint = make_constraint(constraint, cal)
         k = self.constraint.rows_per_wheel
         m = 4 * k
-        self.qp = PiqpSolver(8, m, max_iter=int(cal.alloc_qp_max_iter))
+        self.qp = PiqpSolver(8, m, max_iter=int(cal.alloc_qp_max_iter),
+                             eps_abs=float(cal.alloc_qp_eps_abs),
+                             eps_rel=float(cal.alloc_qp_eps_rel))
         self._a = float(cal.a_m)
         self._b = float(cal.b_m)
         self._track = float(cal.track_m)
@@ -159,6 +161,11 @@ class Allocator:
         # the previous cycle's scale mu Fz_hat (0: none yet), for the move-suppression
         # anchor f_prev / scale_prev (the previous utilisation)
         self._scale_prev = np.zeros(8)
+        # the previous cycle's sanitised f_prev and the scale before it: the anchor's
+        # extrapolation (second difference) of the move term
+        self._fp_prev = np.zeros(8)
+        self._scale_prev2 = np.zeros(8)
+        self._anchor = np.zeros(8)
         self._solved_once = False
         if not (cal.alloc_move_weight >= 0.0 and 0.0 <= cal.alloc_move_util_start < 1.0
                 and 0.0 <= cal.alloc_move_radial_share <= 1.0):
@@ -167,6 +174,7 @@ class Allocator:
         self._move_w = float(cal.alloc_move_weight)
         self._move_u0 = float(cal.alloc_move_util_start)
         self._move_k = float(cal.alloc_move_radial_share)
+        self._move_x = float(cal.alloc_move_extrapolation)
         if not cal.alloc_null_weight >= 0.0:
             raise ValueError("alloc_null_weight must be >= 0")
         self._null_w = float(cal.alloc_null_weight)
@@ -220,7 +228,9 @@ class Allocator:
         # one kernel
         obj = self.objective
         if self._solved_once:
+            self._scale_prev2[:] = self._scale_prev
             self._scale_prev[:] = scale
+            self._fp_prev[:] = self._fp
         self._solved_once = True
         sanitise_and_build_qp(
             d_in, steer_in, fz_in, fp_in, mu, vx, self._fz_min, self._a, self._b, self._track,
@@ -233,7 +243,17 @@ class Allocator:
         cs.prepare(fz, mu, inputs)
         self._assemble_constraints()
         # move suppression on wheels at their bound (objectives.move_term)
-        add_move_term(self._fp, self._scale_prev, scale, cs.normals, cs.offsets,
+        anchor = self._fp
+        if self._move_x > 0.0 and self._move_w > 0.0 and self._scale_prev2[0] > 0.0:
+            # anchor on the extrapolated utilisation a1 + x (a1 - a2): a penalty on the
+            # second difference (a reversal) for x = 1
+            anchor = self._anchor
+            np.multiply(self._fp_prev, self._scale_prev, out=anchor)
+            anchor /= self._scale_prev2
+            np.subtract(self._fp, anchor, out=anchor)
+            anchor *= self._move_x
+            anchor += self._fp
+        add_move_term(anchor, self._scale_prev, scale, cs.normals, cs.offsets,
                       self._move_w, self._move_u0, self._move_k, self._P, self._c)
         t1 = time.perf_counter()
 

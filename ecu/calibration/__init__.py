@@ -97,6 +97,9 @@ class Calibration:
     alloc_weight_fy: float = 1.0
     alloc_weight_mz: float = 1.0
     alloc_qp_max_iter: int = 50
+    # piqp's absolute and relative tolerances (scaled problem)
+    alloc_qp_eps_abs: float = 1e-8
+    alloc_qp_eps_rel: float = 1e-9
     alloc_feas_tol: float = 1e-6
     alloc_fz_min_n: float = 50.0
     alloc_circle_initial_cuts: int = 16
@@ -118,6 +121,9 @@ class Calibration:
     # share of the radial direction (towards or away from the friction circle) in that term:
     # 1 = every direction alike, 0 = only the slide along the bound
     alloc_move_radial_share: float = 1.0
+    # anchor of that term: the previous utilisation extrapolated by this share of the last
+    # change (0: the previous one, a first-difference penalty; 1: a second difference)
+    alloc_move_extrapolation: float = 0.0
     # scaled weight of the workload in the null space of the effectiveness matrix
     # (ecu.allocation.objectives.null_term; 0: the paper's objective)
     alloc_null_weight: float = 0.0
@@ -278,13 +284,14 @@ _POSITIVE = {
     "relaxation_y_rear_m", "tau_drive_s", "tau_brake_s", "tau_steer_s", "period_s",
     "demand_scale_n", "torque_max_nm", "torque_rate_nm_per_period", "steer_max_rad",
     "steer_rate_rad_per_period", "alloc_moment_scale_m", "alloc_qp_max_iter",
+    "alloc_qp_eps_abs", "alloc_qp_eps_rel",
     "alloc_circle_initial_cuts", "alloc_circle_max_cuts", "alloc_afv_kappa_max",
     "alloc_afv_v_min_mps", "regen_fade_mps", "compensation_steer_taps", "compensation_torque_taps",
 }
 
 
 _FRACTION_BELOW_ONE = {"alloc_move_util_start"}
-_FRACTION = {"alloc_move_radial_share"}
+_FRACTION = {"alloc_move_radial_share", "alloc_move_extrapolation"}
 
 
 def _range_of(field_name: str) -> Range:

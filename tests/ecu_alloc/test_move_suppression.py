@@ -267,3 +267,37 @@ def test_calibration_key_default_and_range(tmp_path) -> None:
         Calibration.load(p)
     with pytest.raises(ValueError, match="alloc_move_util_start"):
         Allocator("jd", "afv", _cal(0.1, start=1.0))
+
+
+@pytest.mark.parametrize("objective", ["jz", "jd"])
+def test_extrapolated_anchor_is_the_second_difference(objective: str) -> None:
+    """Oracle: three cycles by hand. With extrapolation x the allocator's P and c are the
+    QP without the term (textbook) plus ``move_term`` on the anchor
+    a = a1 + x (a1 - a2), a1 = f_prev / scale_prev, a2 = the f_prev before it over its
+    scale (as forces at scale_prev); x = 0 is the first-difference anchor a1; the first
+    cycle with a previous scale but no second one uses a1."""
+    rng = np.random.default_rng(17)
+    for x in (0.0, 0.5, 1.0):
+        cal = dataclasses.replace(_cal(0.3, 0.5, 0.0), alloc_move_extrapolation=x)
+        alloc = Allocator(objective, "afv", cal)
+        cs = alloc.constraint
+        hist: list[tuple[np.ndarray, np.ndarray]] = []
+        for k in range(4):
+            d, steer, fz, mu, fp, ci = random_inputs(rng)
+            fp = fp * 1.4
+            alloc.solve(d, steer, fz, mu, fp, ci)
+            scale = np.repeat(mu * np.maximum(fz, alloc._fz_min), 2)
+            P, c = _textbook_p_c(alloc, fp, scale, ci.vx_mps)
+            if k >= 2:
+                s1 = hist[-1][1]
+                a1 = fp / s1
+                a2 = hist[-1][0] / hist[-2][1]
+                anchor, sp = (a1 + x * (a1 - a2)) * s1, s1
+            elif k == 1:
+                anchor, sp = fp, hist[-1][1]
+            else:
+                anchor, sp = fp, np.zeros(8)
+            move_term(anchor, sp, scale, cs.normals, cs.offsets, 0.3, 0.5, 0.0, P, c)
+            np.testing.assert_allclose(alloc._P, P, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(alloc._c, c, rtol=1e-12, atol=1e-12)
+            hist.append((fp, scale))

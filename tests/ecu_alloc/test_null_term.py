@@ -130,3 +130,13 @@ def test_calibration_key_default_and_range(tmp_path) -> None:
         Calibration.load(p)
     with pytest.raises(ValueError, match="alloc_null_weight"):
         Allocator("jd", "afv", _cal(-1.0))
+
+
+def test_qp_tolerances_reach_piqp() -> None:
+    """The calibration's piqp tolerances are the solver's settings; the defaults are the
+    former hard-coded 1e-8 / 1e-9."""
+    assert (CAL.alloc_qp_eps_abs, CAL.alloc_qp_eps_rel) == (1e-8, 1e-9)
+    alloc = Allocator("jd", "afv", dataclasses.replace(CAL, alloc_qp_eps_abs=1e-11,
+                                                       alloc_qp_eps_rel=1e-12))
+    s = alloc.qp._solver.settings
+    assert (s.eps_abs, s.eps_rel) == (1e-11, 1e-12)
