@@ -1,0 +1,117 @@
+"""Where the motion demand's period-to-period content comes from: one instrumented run.
+
+    .venv/bin/python scripts/demand_sources.py dlc [--sensors ideal] [--seed 1]
+        [--load st] [--window-s 0.5] [--dump 3.5]
+
+Runs the maneuver in lockstep (shipped calibration), wraps ``MotionController.step`` of this
+process and logs its inputs (yaw rate, v_y, v_x, heading) and outputs (demand, e_y, e_phi,
+w_ref, s). Per window it prints the period-2 amplitude ``rms(x_k - (x_(k-1) + x_(k+1)) / 2)``
+(half the rms second difference, as ``chatter_stages.py``) of the Fy and Mz demands, of
+their feed-forward and feedback parts (path reference: Fy feedback
+``-m lambda de_y/dt - K sat(sigma / Phi)``, the rest the feed-forward ``m v s_dot kappa``;
+Mz feedback ``-kp_w e_w``, the rest ``I_z dw_ref/dt`` plus the slow integral) and of the
+inputs. ``--dump T`` prints the second differences of the demands and of their
+feed-forward parts in the window starting at T, which tells a smooth fast demand
+(one-signed) from alternation (sign flipping each period). Diagnostic tool.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import ecu.calibration as calibration
+import ecu.motion as motion
+from sil.rig import records
+from sil.rig.config import RunConfig
+from sil.rig.lockstep import run_lockstep
+from sil.rig.run import build_maneuver
+from sil.scenario.metrics import command_chatter, summarize
+
+LOG: list[list[float]] = []
+COLS = ("t", "x", "y", "heading", "vx", "vy", "yaw_rate", "fx", "fy", "mz", "e_y", "e_phi",
+        "w_ref", "s")
+
+
+def _instrument() -> None:
+    step = motion.MotionController.step
+
+    def logged(self, reference, t_s, x_m, y_m, heading_rad, vx, vy, yaw_rate, mu,
+               achieved=None, last_demand=None):  # type: ignore[no-untyped-def]
+        if t_s == 0.0:
+            LOG.clear()  # the node's warm-up resets the controller: keep the run only
+        out = step(self, reference, t_s, x_m, y_m, heading_rad, vx, vy, yaw_rate, mu,
+                   achieved, last_demand)
+        LOG.append([t_s, x_m, y_m, heading_rad, vx, vy, yaw_rate, out.fx_n, out.fy_n,
+                    out.mz_nm, out.e_y_m, out.e_phi_rad, out.yaw_rate_ref_rad_s, out.s_m])
+        return out
+
+    motion.MotionController.step = logged  # type: ignore[method-assign]
+
+
+def _p2(x: np.ndarray) -> float:
+    return float(np.std(x[1:-1] - 0.5 * (x[:-2] + x[2:])))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("maneuver")
+    for opt in ("load", "constraint", "objective", "steering", "compensation", "actuators",
+                "sensors"):
+        ap.add_argument(f"--{opt}")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--window-s", type=float, default=0.5)
+    ap.add_argument("--dump", type=float, metavar="T_S",
+                    help="print the second differences in the window starting at T_S")
+    a = ap.parse_args()
+    _instrument()
+    kw = {k: getattr(a, k) for k in ("load", "constraint", "objective", "steering",
+                                      "compensation", "actuators", "sensors")
+          if getattr(a, k) is not None}
+    cfg = RunConfig(maneuver=a.maneuver, mode="lockstep", seed=a.seed, **kw)
+    man = build_maneuver(cfg)
+    with tempfile.TemporaryDirectory() as d:
+        raw = run_lockstep(cfg, man.reference, man.duration_s, Path(d))
+    trace = records.build_trace(raw.plant_rows, raw.ecu_rows)
+    summ = summarize(man, trace)
+    ch = command_chatter(trace)
+    print(f"{a.maneuver} {kw} seed {a.seed}: max lateral error "
+          f"{summ.get('max_lateral_error_m')} m, cones {summ.get('cones_struck')}, worst "
+          f"chatter {100 * float(ch['worst'] or 0.0):.1f} % ({ch['worst_signal']})")
+    L = {c: v for c, v in zip(COLS, np.array(LOG).T, strict=True)}
+    cal = calibration.Calibration.load(cfg.ecu_calibration().name)
+    m, lam = cal.mass_kg, cal.smc_lambda
+    e_psi = -L["e_phi"]
+    de_y = L["vx"] * np.sin(e_psi) + L["vy"] * np.cos(e_psi)
+    sigma = de_y + lam * L["e_y"]
+    if a.maneuver.startswith("step-yaw"):
+        sigma = L["vy"]
+        de_y = L["vy"]
+    fy_fb = -m * lam * de_y - cal.smc_gain * np.clip(sigma / cal.smc_boundary, -1.0, 1.0)
+    fy_ff = L["fy"] - fy_fb
+    mz_fb = -cal.yaw_kp * (L["yaw_rate"] - L["w_ref"])
+    mz_ff = L["mz"] - mz_fb
+    t = L["t"]
+    win = a.window_s
+    print(f"per {win} s window, period-2 amplitude: demand (feed-forward / feedback) | inputs")
+    for t0 in np.arange(0.0, t[-1] - win + 1e-9, win):
+        sl = (t >= t0 - 1e-9) & (t < t0 + win - 1e-9)
+        print(f"{t0:5.2f} s Fy {_p2(L['fy'][sl]):5.1f} N ({_p2(fy_ff[sl]):5.1f} / "
+              f"{_p2(fy_fb[sl]):5.1f}) Mz {_p2(L['mz'][sl]):5.1f} N m ({_p2(mz_ff[sl]):5.1f} / "
+              f"{_p2(mz_fb[sl]):5.1f}) | yaw rate {1e3 * _p2(L['yaw_rate'][sl]):.3f} mrad/s "
+              f"v_y {1e3 * _p2(L['vy'][sl]):.3f} mm/s "
+              f"v_x sin(e_psi) {1e3 * _p2(L['vx'][sl] * np.sin(e_psi[sl])):.3f} mm/s "
+              f"e_y {1e3 * _p2(L['e_y'][sl]):.3f} mm w_ref {1e3 * _p2(L['w_ref'][sl]):.3f} mrad/s")
+    if a.dump is not None:
+        sl = (t >= a.dump - 1e-9) & (t < a.dump + win - 1e-9)
+        with np.printoptions(linewidth=160, precision=0, suppress=True):
+            for name, x in (("Fy demand", L["fy"]), ("Fy feed-forward", fy_ff),
+                            ("Mz demand", L["mz"]), ("Mz feed-forward", mz_ff)):
+                print(f"second differences of {name} from {a.dump} s:\n{np.diff(x[sl], 2)}")
+
+
+if __name__ == "__main__":
+    main()
