@@ -904,6 +904,12 @@ def _command_unpackers() -> dict[int, tuple[int, Callable[[int], tuple[int, ...]
             for s in command_specs()}
 
 
+def command_unpacker(frame_id: int) -> Callable[[int], tuple[int, ...]]:
+    """The raw unpacking of ``command_values`` for one command ID: the frame's
+    little-endian integer -> its data signals' raw integers (KeyError for another ID)."""
+    return _command_unpackers()[frame_id][1]
+
+
 def command_signal_names(frame_id: int) -> tuple[str, ...]:
     """Names of the data signals of a command frame, in the order ``command_values`` gives."""
     return tuple(sig.name for sig in _spec_by_id()[frame_id].signals)

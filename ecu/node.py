@@ -185,6 +185,18 @@ class EcuCore:
         self.controller.limiter.reset(self._sent_torque_nm, self._sent_steer_rad)
 
     def _note_sent(self, frames: list[can.Message]) -> None:
+        """Record the allowed command frames as sent: the foreign-sender check's own
+        frames, and per actuator the value sent (the raw values the monitor decoded)."""
+        note = self.feedback.note_sent
+        for frame in frames:
+            note(frame)
+        targets = self._command_targets
+        torque, steer = self._sent_torque_nm, self._sent_steer_rad
+        for fid, values in self.monitor.allowed_values:
+            limits.apply_command_values(values, targets[fid], torque, steer)
+
+    def _note_sent_reference(self, frames: list[can.Message]) -> None:
+        """``_note_sent`` decoding each frame again (readable; tested equal)."""
         for frame in frames:
             self.feedback.note_sent(frame)
             values = dbc.command_values(frame)

@@ -57,10 +57,19 @@ class SafetyMonitor:
             fid: (names := dbc.command_signal_names(fid), limits.command_signal_limits(names))
             for fid in self._lengths
         }
+        # per command ID, everything ``_check_one`` needs in one lookup
+        self._table = {
+            fid: (self._lengths[fid], names, lims, dbc.command_unpacker(fid))
+            for fid, (names, lims) in self._signals.items()
+        }
+        self._status_ids = dbc.STATUS_FRAME_IDS
         self._ref: dict[str, int | None] = {}
         self._last_t: dict[int, float] = {}
         self.blocked: dict[str, int] = {}
         self.passed = 0
+        # (frame ID, raw signal values) of each command frame the last ``check`` allowed,
+        # in order: what was sent, without decoding the frames a second time
+        self.allowed_values: list[tuple[int, tuple[int, ...]]] = []
         self.reset()
 
     def _block(self, reason: str) -> None:
@@ -70,8 +79,9 @@ class SafetyMonitor:
         """The frames of ``msgs`` that may be sent, in order; the others are counted."""
         out: list[can.Message] = []
         seen: set[int] = set()
+        allowed = self.allowed_values = []
         for msg in msgs:
-            reason = self._check_one(msg, now, seen)
+            reason = self._check_one(msg, now, seen, allowed)
             if reason is None:
                 out.append(msg)
                 self.passed += 1
@@ -79,18 +89,28 @@ class SafetyMonitor:
                 self._block(reason)
         return out
 
-    def _check_one(self, msg: can.Message, now: float | None, seen: set[int]) -> str | None:
+    def _check_one(
+        self,
+        msg: can.Message,
+        now: float | None,
+        seen: set[int],
+        allowed: list[tuple[int, tuple[int, ...]]],
+    ) -> str | None:
         fid = msg.arbitration_id
         if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
             return "unknown_id"
-        if fid in dbc.STATUS_FRAME_IDS:
+        if fid in self._status_ids:
             return None
-        if fid not in self._lengths:
+        entry = self._table.get(fid)
+        if entry is None:
             return "unknown_id"
-        if len(msg.data) != self._lengths[fid]:
+        length, names, signal_limits, unpack = entry
+        data = msg.data
+        if len(data) != length:
             return "length"
-        values = dbc.command_values(msg)
-        if values is None:
+        try:  # the unpacking of dbc.command_values (the frame type, ID and length checked)
+            values = unpack(int.from_bytes(data, "little"))
+        except Exception:
             return "length"
         if fid in seen:
             return "duplicate"
@@ -98,11 +118,9 @@ class SafetyMonitor:
             last = self._last_t.get(fid)
             if last is not None and now - last < self.min_interval_s:
                 return "too_often"
-        names, signal_limits = self._signals[fid]
         ref = self._ref
-        prev_or_none = [ref[n] for n in names]
-        prev = [p for p in prev_or_none if p is not None]
-        if len(prev) != len(prev_or_none):
+        prev = [ref[n] for n in names]
+        if None in prev:
             return "unanchored"
         # magnitude, then rate against the references, signal by signal (the rule of
         # limits.check_command_raw, in the frame's signal order)
@@ -114,6 +132,7 @@ class SafetyMonitor:
         for name, value in zip(names, values, strict=True):
             ref[name] = value
         seen.add(fid)
+        allowed.append((fid, values))
         if now is not None:
             self._last_t[fid] = now
         return None

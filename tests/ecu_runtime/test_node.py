@@ -105,3 +105,34 @@ def test_after_a_rate_violation_block_the_core_reanchors_and_recovers() -> None:
     assert core.monitor.blocked.get("rate", 0) + core.monitor.blocked.get("magnitude", 0) >= 1
     later = run_cycles(core, clock, enc, 10, t0=0.21)
     assert all(r.blocked == 0 for r, _ in later), core.monitor.blocked
+
+
+def test_sent_record_equals_decoding_the_released_frames_again() -> None:
+    """What the core records as sent per actuator (from the monitor's decoded values) is
+    what ``_note_sent_reference`` finds decoding the allowed frames again, cycle by cycle,
+    through blocks (too often, over the rate) and a dropped cycle."""
+    core, clock, enc = make_core()
+    twin_t, twin_s = np.zeros(4), np.zeros(4)
+    for k in range(60):
+        clock.t = 0.01 * k
+        for frame in enc.encode(sensors(22.0 * clock.t)):
+            core.feed(frame)
+        res = core.cycle(now=clock.t)
+        if k == 30:
+            res.command_frames[0] = dbc.frame_from_raw(
+                "TorqueCmd_F", {"TrqDem_FL": limits.TORQUE_MAX_RAW, "TrqDem_FR": 0}, counter=3)
+        if k == 40:
+            core.discard(res)
+            continue
+        allowed = core.monitor.check(res.command_frames, clock.t if k != 50 else None)
+        saved = core._sent_torque_nm, core._sent_steer_rad
+        core._sent_torque_nm, core._sent_steer_rad = twin_t, twin_s
+        core._note_sent_reference(allowed)
+        core._sent_torque_nm, core._sent_steer_rad = saved
+        core._note_sent(allowed)
+        np.testing.assert_array_equal(core._sent_torque_nm, twin_t)
+        np.testing.assert_array_equal(core._sent_steer_rad, twin_s)
+        if len(allowed) != len(res.command_frames):
+            core.monitor.reset(core._sent_torque_nm, core._sent_steer_rad)
+            core.controller.limiter.reset(core._sent_torque_nm, core._sent_steer_rad)
+    assert core.monitor.blocked

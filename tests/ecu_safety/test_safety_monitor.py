@@ -112,3 +112,37 @@ def test_encoded_limit_commands_pass() -> None:
                         steer_rad=np.radians([35.0, -35.0, 35.0, -35.0]))
     frames = dbc.CommandEncoder().encode(cmds)
     assert mon.check(frames) == frames
+
+
+def test_allowed_values_are_the_allowed_frames_decoded() -> None:
+    """``allowed_values`` after every check: ``dbc.command_values`` of each allowed command
+    frame, in order (the oracle: the codec's own unpacking), over a random stream of
+    in-range, over-the-limit, malformed, status and foreign frames."""
+    rng = np.random.default_rng(7)
+    mon = SafetyMonitor()
+    status = dbc.StatusEncoder().encode(dbc.EcuStatus())[0]
+    for _ in range(300):
+        frames = []
+        for _ in range(int(rng.integers(0, 6))):
+            kind = int(rng.integers(0, 6))
+            if kind == 0:
+                frames.append(_tq(int(rng.integers(-14000, 14000)), int(rng.integers(-3000, 3000))))
+            elif kind == 1:
+                frames.append(_st(int(rng.integers(-60, 60)), int(rng.integers(-4000, 4000))))
+            elif kind == 2:
+                frames.append(status)
+            elif kind == 3:
+                frames.append(can.Message(arbitration_id=0x7FF, data=b"\x00" * 8,
+                                          is_extended_id=False))
+            elif kind == 4:
+                good = _tq(int(rng.integers(-100, 100)))
+                frames.append(can.Message(arbitration_id=good.arbitration_id,
+                                          data=bytes(good.data)[:-1], is_extended_id=False))
+            else:
+                frames.append(_tq(int(rng.integers(-100, 100))))
+        if rng.random() < 0.2:
+            mon.reset()
+        out = mon.check(frames)
+        expected = [(f.arbitration_id, dbc.command_values(f)) for f in out
+                    if f.arbitration_id in dbc.COMMAND_FRAME_IDS]
+        assert mon.allowed_values == expected
