@@ -80,3 +80,61 @@ def encode_frames(values: np.ndarray, due: np.ndarray, counters: np.ndarray,
             crc = np.int64(crc_step[crc ^ out[j, b]])
         out[j, 0] = crc ^ crc_xor_out
     return -1
+
+
+# columns of the decoder's signal table (``decode_frames``)
+DEC_RAW_MIN, DEC_RAW_MAX, DEC_DEGREES, DEC_START, DEC_LENGTH, DEC_SIGNED = range(6)
+# decode_frames' verdicts per frame
+DECODED, REJECT_CRC, REJECT_COUNTER, REJECT_RANGE, NOT_DECODED = range(5)
+
+
+@njit(cache=True)
+def decode_frames(data: np.ndarray, kinds: np.ndarray, sig_i: np.ndarray, sig_f: np.ndarray,
+                  msg: np.ndarray, crc_step: np.ndarray, crc_xor_out: int,
+                  counter_invalid: int, rad_per_deg: float, status: np.ndarray,
+                  counters: np.ndarray, values: np.ndarray) -> None:
+    """The generated frame checks and decoders (``dbc.codec._decoder_source``) over a
+    burst: frame ``j`` is message ``kinds[j]`` (< 0: not decoded, NOT_DECODED), its bytes
+    the next ``length`` of ``data`` (the frames' bytes end to end). Per frame: the E2E CRC,
+    the alive counter's invalid value, then each signal's raw range, in that order, as
+    ``status[j]`` (DECODED or the first reject); for a decoded frame its counter and its
+    signals' SI values in ``values[j, :n]`` (the same float operations in the same order)."""
+    pos = 0
+    for j in range(kinds.size):
+        k = kinds[j]
+        if k < 0:
+            status[j] = NOT_DECODED
+            continue
+        n = msg[k, MSG_LENGTH]
+        base = pos
+        pos += n
+        crc = np.int64(msg[k, MSG_CRC_REGISTER])
+        for b in range(1, n):
+            crc = np.int64(crc_step[crc ^ np.int64(data[base + b])])
+        if crc ^ crc_xor_out != np.int64(data[base]):
+            status[j] = REJECT_CRC
+            continue
+        c = np.int64(data[base + 1]) & 15
+        if c == counter_invalid:
+            status[j] = REJECT_COUNTER
+            continue
+        word = np.uint64(0)
+        for b in range(n):
+            word |= np.uint64(data[base + b]) << np.uint64(8 * b)
+        verdict = DECODED
+        begin = msg[k, MSG_SIG_BEGIN]
+        for s in range(begin, msg[k, MSG_SIG_END]):
+            length = sig_i[s, DEC_LENGTH]
+            mask = (np.uint64(1) << np.uint64(length)) - np.uint64(1)
+            r = np.int64((word >> np.uint64(sig_i[s, DEC_START])) & mask)
+            if sig_i[s, DEC_SIGNED] and (r >> (length - 1)) & 1:
+                r -= np.int64(1) << length
+            if r < sig_i[s, DEC_RAW_MIN] or r > sig_i[s, DEC_RAW_MAX]:
+                verdict = REJECT_RANGE
+                break
+            v = r * sig_f[s, SIG_SCALE] + sig_f[s, SIG_OFFSET]
+            if sig_i[s, DEC_DEGREES]:
+                v = v * rad_per_deg
+            values[j, s - begin] = v
+        status[j] = verdict
+        counters[j] = c

@@ -45,7 +45,7 @@ import cantools
 import numpy as np
 
 from dbc.e2e import (  # COUNTER_INVALID and the CRC table: used by the compiled functions
-    COUNTER_INVALID,  # noqa: F401
+    COUNTER_INVALID,
     COUNTER_MODULO,
     CRC_STEP,
     CRC_XOR_OUT,
@@ -706,6 +706,73 @@ def _builder_source(specs: tuple[FrameSpec, ...], cls: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+_DECODED, _NOT_DECODED = 0, 4  # dbc._kernels.DECODED, NOT_DECODED (tested equal)
+_BURST_REJECTS = {1: "crc", 2: "counter", 3: "range"}  # the kernel's other verdicts
+
+
+class _BurstDecoder:
+    """One direction's messages as the tables of the compiled burst decoder
+    (``dbc._kernels.decode_frames``), and its output arrays."""
+
+    def __init__(self, specs: tuple[FrameSpec, ...]) -> None:
+        from dbc import _kernels as K  # noqa: N812
+
+        sig_i: list[list[int]] = []
+        sig_f: list[list[float]] = []
+        msg: list[list[int]] = []
+        for spec in specs:
+            begin = len(sig_i)
+            for sig in spec.signals:
+                row = [0] * 6
+                row[K.DEC_RAW_MIN], row[K.DEC_RAW_MAX] = sig.raw_min, sig.raw_max
+                row[K.DEC_DEGREES] = int(sig.degrees)
+                row[K.DEC_START], row[K.DEC_LENGTH] = sig.start, sig.length
+                row[K.DEC_SIGNED] = int(sig.signed)
+                sig_i.append(row)
+                sig_f.append([float(sig.scale), float(sig.offset)])
+            msg.append([begin, len(sig_i), spec.length, spec.crc_register])
+        self.index = {s.frame_id: k for k, s in enumerate(specs)}
+        self.n_signals = tuple(len(s.signals) for s in specs)
+        self._kernel = K.decode_frames
+        self._sig_i = np.array(sig_i, dtype=np.int64).reshape(-1, 6)
+        self._sig_f = np.array(sig_f, dtype=np.float64).reshape(-1, 2)
+        self._msg = np.array(msg, dtype=np.int64)
+        self._crc_step = np.array(CRC_STEP, dtype=np.int64)
+        self._width = max(self.n_signals, default=0) or 1
+        self._alloc(16)
+
+    @classmethod
+    def for_specs(cls, specs: tuple[FrameSpec, ...]) -> _BurstDecoder | bool:
+        """The decoder, or False when a message is not a classic frame of 64-bit signals
+        (those are decoded frame by frame)."""
+        if not specs or any(s.length > 8 or any(g.start + g.length > 64 or g.length > 62
+                                                for g in s.signals) for s in specs):
+            return False
+        return cls(specs)
+
+    def _alloc(self, n: int) -> None:
+        self._status = np.zeros(n, dtype=np.int64)
+        self._counters = np.zeros(n, dtype=np.int64)
+        self._values = np.zeros((n, self._width), dtype=np.float64)
+        self._kinds = np.zeros(n, dtype=np.int64)
+
+    def decode(self, datas: list, kinds: list[int]) -> tuple[list, list, list]:
+        """Verdicts, counters and value rows of the frames (``kinds[j]`` < 0: not decoded;
+        ``datas`` the bytes of the others, in order), as Python lists."""
+        n = len(kinds)
+        if not datas:
+            return [_NOT_DECODED] * n, [0] * n, [()] * n
+        if n > self._kinds.size:
+            self._alloc(2 * n)
+        k = self._kinds[:n]
+        k[:] = kinds
+        status, counters, values = self._status[:n], self._counters[:n], self._values[:n]
+        data = np.frombuffer(b"".join(datas), dtype=np.uint8)
+        self._kernel(data, k, self._sig_i, self._sig_f, self._msg, self._crc_step,
+                     int(CRC_XOR_OUT), COUNTER_INVALID, _RAD_PER_DEG, status, counters, values)
+        return status.tolist(), counters.tolist(), values.tolist()
+
+
 class _Receiver:
     """Checks and keeps the latest valid value of every message of one direction."""
 
@@ -720,6 +787,7 @@ class _Receiver:
         # (name, slot, timeout) per message, in DBC order: what stale() walks each cycle
         self._freshness = tuple((s.name, self._slots[s.name], s.timeout_s) for s in self._specs)
         self._known = _spec_by_id()
+        self._burst: _BurstDecoder | bool | None = None  # built on the first feed_burst
         self.rejects: dict[str, int] = {}
         self.ignored = 0
         self.accepted = 0
@@ -752,25 +820,50 @@ class _Receiver:
         now: float | None,
         veto: Callable[[can.Message], str | None] | None = None,
     ) -> RxResult:
-        if msg.is_error_frame or msg.is_remote_frame:
-            return self._reject("frame_type")
-        fid = msg.arbitration_id
-        if msg.is_extended_id:
-            return self._reject("unknown_id")
-        entry = self._by_id.get(fid)
-        if entry is None:
-            if fid in self._known:
-                self.ignored += 1
-                return RxResult(False, "not_mine")
-            return self._reject("unknown_id")
-        spec, slot, decode = entry
-        data = msg.data
-        if len(data) != spec.length or msg.dlc != spec.length:
-            return self._reject("length")
-        decoded = decode(data)
+        entry = self._frame_entry(msg)
+        if type(entry) is str:
+            return self._not_taken(entry)
+        decoded = entry[2](msg.data)
         if isinstance(decoded, str):
             return self._reject(decoded)
         counter, values = decoded
+        return self._take(msg, entry, counter, values, now, veto)
+
+    def _frame_entry(self, msg: can.Message) -> tuple[FrameSpec, _Slot, Callable] | str:
+        """The checks before decoding (frame type, ID, length): the message's receive
+        entry, or the reason the frame is not decoded (nothing counted yet)."""
+        if msg.is_error_frame or msg.is_remote_frame:
+            return "frame_type"
+        fid = msg.arbitration_id
+        if msg.is_extended_id:
+            return "unknown_id"
+        entry = self._by_id.get(fid)
+        if entry is None:
+            return "not_mine" if fid in self._known else "unknown_id"
+        length = entry[0].length
+        if len(msg.data) != length or msg.dlc != length:
+            return "length"
+        return entry
+
+    def _not_taken(self, reason: str) -> RxResult:
+        """Count a frame refused before decoding (a known ID of the other direction is
+        ignored, not rejected)."""
+        if reason == "not_mine":
+            self.ignored += 1
+            return RxResult(False, "not_mine")
+        return self._reject(reason)
+
+    def _take(
+        self,
+        msg: can.Message,
+        entry: tuple[FrameSpec, _Slot, Callable],
+        counter: int,
+        values: tuple[float, ...],
+        now: float | None,
+        veto: Callable[[can.Message], str | None] | None,
+    ) -> RxResult:
+        """Freshness, alive counter and resync of a frame that passed E2E and range."""
+        spec, slot, _ = entry
         t = self._clock() if now is None else now
         timeout_s = spec.timeout_s
         if slot.t_last is not None and t - slot.t_last > timeout_s and not slot.stale_counted:
@@ -799,6 +892,57 @@ class _Receiver:
         slot.stale_counted = False
         self.accepted += 1
         return _OK
+
+    def feed_burst(self, msgs: list[can.Message], now: float | None = None) -> None:
+        """``feed`` each frame of ``msgs`` in order (no veto), the E2E checks and decoding
+        of the whole burst in one compiled call: the same verdicts, counts (in the same
+        order) and state as frame by frame (tested equal). Never raises."""
+        burst = self._burst
+        if burst is None:
+            burst = self._burst = _BurstDecoder.for_specs(self._specs)
+        if burst is False:
+            for msg in msgs:
+                self.feed(msg, now)
+            return
+        entries: list = []
+        kinds: list[int] = []
+        datas: list = []
+        index = burst.index
+        frame_entry = self._frame_entry
+        for msg in msgs:
+            try:
+                entry = frame_entry(msg)
+                data = msg.data
+            except Exception:
+                entry = "malformed"
+            if type(entry) is not str and (type(data) is bytearray or type(data) is bytes):
+                kinds.append(index[entry[0].frame_id])
+                datas.append(data)
+            else:
+                kinds.append(-1)
+            entries.append(entry)
+        status, counters, values = burst.decode(datas, kinds)
+        take = self._take
+        for j, msg in enumerate(msgs):
+            entry = entries[j]
+            try:
+                if type(entry) is str:
+                    self._not_taken(entry)
+                    continue
+                verdict = status[j]
+                if verdict == _DECODED:
+                    take(msg, entry, counters[j], tuple(values[j][: burst.n_signals[kinds[j]]]),
+                         now, None)
+                elif verdict == _NOT_DECODED:
+                    decoded = entry[2](msg.data)
+                    if isinstance(decoded, str):
+                        self._reject(decoded)
+                    else:
+                        take(msg, entry, decoded[0], decoded[1], now, None)
+                else:
+                    self._reject(_BURST_REJECTS[verdict])
+            except Exception:
+                self._reject("malformed")
 
     def stale(self, now: float | None = None) -> list[str]:
         """Names of messages with no valid frame within their timeout (or never)."""

@@ -102,8 +102,10 @@ class EcuCore:
         # the receive path and the feedback check on throw-away instances: their first
         # calls load compiled kernels from the cache (4-5 ms in the first real cycle)
         receiver = dbc.SensorReceiver(clock=self.clock)
-        for frame in dbc.SensorEncoder().encode(sensors):
+        frames = dbc.SensorEncoder().encode(sensors)
+        for frame in frames:
             receiver.feed(frame)
+        dbc.SensorReceiver(clock=self.clock).feed_burst(frames)
         receiver.value()
         monitor = CommandFeedbackMonitor(self.feedback.config)
         monitor.note_commands(np.zeros(4), np.zeros(4))
@@ -118,16 +120,20 @@ class EcuCore:
         self.receiver.feed(msg)
 
     def feed_all(self, msgs: list[can.Message]) -> None:
-        """``feed`` each frame of a burst in order (one call per burst; tested equal)."""
+        """``feed`` each frame of a burst in order (one call per burst; tested equal): the
+        frames with command IDs to the foreign-sender check, the others to the receiver as
+        one burst (checked and decoded by one compiled call)."""
         command_ids = self._command_ids
         heard = self.feedback.heard
-        rx_feed = self.receiver.feed
         clock = self.clock
+        rx: list[can.Message] = []
         for msg in msgs:
             if msg.arbitration_id in command_ids:
                 heard(msg, clock())
             else:
-                rx_feed(msg)
+                rx.append(msg)
+        if rx:
+            self.receiver.feed_burst(rx)
 
     def _inputs_ok(self, now: float) -> tuple[bool, Sensors | None]:
         sensors = self.receiver.value()
