@@ -732,6 +732,7 @@ class _BurstDecoder:
                 sig_f.append([float(sig.scale), float(sig.offset)])
             msg.append([begin, len(sig_i), spec.length, spec.crc_register])
         self.index = {s.frame_id: k for k, s in enumerate(specs)}
+        self.table: dict[int, tuple] = {}  # the receiver's (entry, index, length) per ID
         self.n_signals = tuple(len(s.signals) for s in specs)
         self._kernel = K.decode_frames
         self._sig_i = np.array(sig_i, dtype=np.int64).reshape(-1, 6)
@@ -900,6 +901,9 @@ class _Receiver:
         burst = self._burst
         if burst is None:
             burst = self._burst = _BurstDecoder.for_specs(self._specs)
+            if burst is not False:  # per ID: (receive entry, message index, length)
+                burst.table = {fid: (e, burst.index[fid], e[0].length)
+                               for fid, e in self._by_id.items()}
         if burst is False:
             for msg in msgs:
                 self.feed(msg, now)
@@ -907,22 +911,37 @@ class _Receiver:
         entries: list = []
         kinds: list[int] = []
         datas: list = []
-        index = burst.index
+        table = burst.table
         frame_entry = self._frame_entry
         for msg in msgs:
+            # the common frame (a standard data frame of a known ID and its length) by one
+            # lookup; every other one through _frame_entry, which finds the reason
             try:
-                entry = frame_entry(msg)
+                row = table.get(msg.arbitration_id)
                 data = msg.data
+                common = not (row is None or msg.is_error_frame or msg.is_remote_frame
+                              or msg.is_extended_id or len(data) != row[2] or msg.dlc != row[2])
             except Exception:
-                entry = "malformed"
-            if type(entry) is not str and (type(data) is bytearray or type(data) is bytes):
-                kinds.append(index[entry[0].frame_id])
+                common = False
+            if common:
+                entry = row[0]
+            else:
+                try:
+                    entry = frame_entry(msg)
+                    row = None if type(entry) is str else table[entry[0].frame_id]
+                    data = msg.data
+                except Exception:
+                    entry = "malformed"
+                    row = None
+            if row is not None and (type(data) is bytearray or type(data) is bytes):
+                kinds.append(row[1])
                 datas.append(data)
             else:
                 kinds.append(-1)
             entries.append(entry)
         status, counters, values = burst.decode(datas, kinds)
         take = self._take
+        n_signals = burst.n_signals
         for j, msg in enumerate(msgs):
             entry = entries[j]
             try:
@@ -931,7 +950,7 @@ class _Receiver:
                     continue
                 verdict = status[j]
                 if verdict == _DECODED:
-                    take(msg, entry, counters[j], tuple(values[j][: burst.n_signals[kinds[j]]]),
+                    take(msg, entry, counters[j], tuple(values[j][: n_signals[kinds[j]]]),
                          now, None)
                 elif verdict == _NOT_DECODED:
                     decoded = entry[2](msg.data)

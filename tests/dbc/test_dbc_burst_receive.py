@@ -174,3 +174,35 @@ def test_burst_at_exact_range_boundaries(name: str, signal: str) -> None:
         burst.feed_burst([msg])
         assert _state(burst) == _state(one)
     assert one.rejects.get("range", 0) >= 1
+
+
+class _Odd:
+    """A frame-like object whose attributes fail in the ways hostile input can."""
+
+    def __init__(self, **kw) -> None:
+        self.is_error_frame = False
+        self.is_remote_frame = False
+        self.is_extended_id = False
+        self.dlc = 8
+        self.arbitration_id = 0x100
+        self.data = bytearray(8)
+        self.__dict__.update(kw)
+
+
+def test_burst_equals_frame_by_frame_on_odd_objects() -> None:
+    """Objects with an unhashable ID, data without a length, a missing attribute: the same
+    reason ("frame_type" where the frame type is checked first, else "malformed")."""
+    good = dbc.SensorEncoder().encode(Sensors())
+    fid = good[0].arbitration_id
+    odd = [_Odd(arbitration_id=[1]), _Odd(arbitration_id=[1], is_error_frame=True),
+           _Odd(arbitration_id=fid, data=None), _Odd(arbitration_id=fid, data=object(),
+                                                     is_remote_frame=True),
+           _Odd(arbitration_id=fid, dlc=None), object()]
+    one = dbc.SensorReceiver(clock=lambda: 0.0)
+    burst = dbc.SensorReceiver(clock=lambda: 0.0)
+    msgs = [*good, *odd, *good]
+    for m in msgs:
+        one.feed(m)
+    burst.feed_burst(msgs)
+    assert _state(burst) == _state(one)
+    assert {"frame_type", "malformed"} <= set(one.rejects)
