@@ -16,6 +16,11 @@ J_phys = (m g)^2 J~ with
 
 so the minimiser is the physical one, exactly. piqp minimises 1/2 u'Pu + c'u, hence
 P = 2 (M~' Q M~ + rho I + V) and c = -2 (M~' Q d~ + V u_prev).
+
+Move suppression (:func:`move_term`, added to P and c once the cycle's constraint set is
+known; both objectives; not in the paper): where a tire's allocation lies on its bound the
+demand no longer pins it down (fx is almost free on a bound near pure lateral saturation,
+rho is tiny), so the optimum slides or hops along the bound from period to period.
 """
 
 from __future__ import annotations
@@ -112,3 +117,37 @@ class DynamicsObjective(Objective):
         t = (self.k_d / self.force_scale_n) * tau_s * scale
         np.multiply(t, t, out=self.v)
         return self.v
+
+
+def move_term(f_prev: np.ndarray, scale_prev: np.ndarray, scale: np.ndarray,
+              normals: np.ndarray, offsets: np.ndarray, move_weight: float,
+              util_start: float, radial_share: float, P: np.ndarray, c: np.ndarray) -> None:
+    """Add the move-suppression term to P (8, 8) and c (8,) in place (readable reference of
+    ``_qp_kernel.add_move_term``).
+
+    Anchor a_w = f_prev_w / scale_prev_w, the previous allocation as a utilisation (so a
+    tire at its limit stays there while its load changes; scale where scale_prev is not
+    positive, i.e. before the first cycle). Weight r_w = W_r g(p_w), p_w = |a_w|,
+    g(p) = clip((p - u_0) / (1 - u_0), 0, 1): zero below u_0 of the friction circle, so in
+    the linear range J_z and J_d are the paper's. The term is
+    r_w [(t_w . (u_w - a_w))^2 + k (n_w . (u_w - a_w))^2] with n_w the (unit) normal of the
+    half-plane n . u <= h of the wheel's set nearest to a_w (the edge it sits on), t_w along
+    that edge, k = ``radial_share`` (0: only the slide along the bound is penalised; the
+    tire may still leave the bound, or be pushed back by it, at once). As the 2x2 block
+    B_w = r_w (I - (1 - k) n n') around a_w: P += 2 B_w, c -= 2 B_w a_w.
+    """
+    if move_weight <= 0.0:
+        return
+    for w in range(4):
+        j = 2 * w
+        s_prev = scale_prev[j] if scale_prev[j] > 0.0 else scale[j]
+        a = f_prev[j:j + 2] / s_prev
+        i = int(np.argmin(offsets[w] - normals[w] @ a))
+        p = float(np.hypot(a[0], a[1]))
+        g = min(max((p - util_start) / (1.0 - util_start), 0.0), 1.0)
+        r = move_weight * g
+        if r > 0.0:
+            n = normals[w, i]
+            B = r * (np.eye(2) - (1.0 - radial_share) * np.outer(n, n))
+            P[j:j + 2, j:j + 2] += 2.0 * B
+            c[j:j + 2] -= 2.0 * (B @ a)
