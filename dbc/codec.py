@@ -527,7 +527,7 @@ class _SensorVectorTables:
     """The sensor messages as the compiled vector encoder's tables, and its schedule:
     which messages are due at each tick of the encoder's cycle."""
 
-    def __init__(self, specs: tuple[FrameSpec, ...]) -> None:
+    def __init__(self, specs: tuple[FrameSpec, ...], by_id: dict | None = None) -> None:
         from dbc import _kernels as K  # noqa: N812
         from dbc.types import sensor_channel
 
@@ -714,7 +714,7 @@ class _BurstDecoder:
     """One direction's messages as the tables of the compiled burst decoder
     (``dbc._kernels.decode_frames``), and its output arrays."""
 
-    def __init__(self, specs: tuple[FrameSpec, ...]) -> None:
+    def __init__(self, specs: tuple[FrameSpec, ...], by_id: dict | None = None) -> None:
         from dbc import _kernels as K  # noqa: N812
 
         sig_i: list[list[int]] = []
@@ -732,7 +732,9 @@ class _BurstDecoder:
                 sig_f.append([float(sig.scale), float(sig.offset)])
             msg.append([begin, len(sig_i), spec.length, spec.crc_register])
         self.index = {s.frame_id: k for k, s in enumerate(specs)}
-        self.table: dict[int, tuple] = {}  # the receiver's (entry, index, length) per ID
+        # per ID the receiver's (receive entry, message index, length)
+        self.table: dict[int, tuple] = {fid: (e, self.index[fid], e[0].length)
+                                        for fid, e in (by_id or {}).items()}
         self.n_signals = tuple(len(s.signals) for s in specs)
         self._kernel = K.decode_frames
         self._sig_i = np.array(sig_i, dtype=np.int64).reshape(-1, 6)
@@ -743,13 +745,13 @@ class _BurstDecoder:
         self._alloc(16)
 
     @classmethod
-    def for_specs(cls, specs: tuple[FrameSpec, ...]) -> _BurstDecoder | bool:
-        """The decoder, or False when a message is not a classic frame of 64-bit signals
+    def for_specs(cls, specs: tuple[FrameSpec, ...], by_id: dict) -> _BurstDecoder | None:
+        """The decoder, or None when a message is not a classic frame of 64-bit signals
         (those are decoded frame by frame)."""
         if not specs or any(s.length > 8 or any(g.start + g.length > 64 or g.length > 62
                                                 for g in s.signals) for s in specs):
-            return False
-        return cls(specs)
+            return None
+        return cls(specs, by_id)
 
     def _alloc(self, n: int) -> None:
         self._status = np.zeros(n, dtype=np.int64)
@@ -788,7 +790,8 @@ class _Receiver:
         # (name, slot, timeout) per message, in DBC order: what stale() walks each cycle
         self._freshness = tuple((s.name, self._slots[s.name], s.timeout_s) for s in self._specs)
         self._known = _spec_by_id()
-        self._burst: _BurstDecoder | bool | None = None  # built on the first feed_burst
+        self._burst: _BurstDecoder | None = None  # built on the first feed_burst
+        self._burst_built = False
         self.rejects: dict[str, int] = {}
         self.ignored = 0
         self.accepted = 0
@@ -822,7 +825,7 @@ class _Receiver:
         veto: Callable[[can.Message], str | None] | None = None,
     ) -> RxResult:
         entry = self._frame_entry(msg)
-        if type(entry) is str:
+        if isinstance(entry, str):
             return self._not_taken(entry)
         decoded = entry[2](msg.data)
         if isinstance(decoded, str):
@@ -898,13 +901,11 @@ class _Receiver:
         """``feed`` each frame of ``msgs`` in order (no veto), the E2E checks and decoding
         of the whole burst in one compiled call: the same verdicts, counts (in the same
         order) and state as frame by frame (tested equal). Never raises."""
+        if not self._burst_built:
+            self._burst = _BurstDecoder.for_specs(self._specs, self._by_id)
+            self._burst_built = True
         burst = self._burst
         if burst is None:
-            burst = self._burst = _BurstDecoder.for_specs(self._specs)
-            if burst is not False:  # per ID: (receive entry, message index, length)
-                burst.table = {fid: (e, burst.index[fid], e[0].length)
-                               for fid, e in self._by_id.items()}
-        if burst is False:
             for msg in msgs:
                 self.feed(msg, now)
             return
@@ -923,12 +924,13 @@ class _Receiver:
                               or msg.is_extended_id or len(data) != row[2] or msg.dlc != row[2])
             except Exception:
                 common = False
-            if common:
+            entry: Any
+            if common and row is not None:
                 entry = row[0]
             else:
                 try:
                     entry = frame_entry(msg)
-                    row = None if type(entry) is str else table[entry[0].frame_id]
+                    row = None if isinstance(entry, str) else table[entry[0].frame_id]
                     data = msg.data
                 except Exception:
                     entry = "malformed"

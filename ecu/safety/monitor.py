@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Sequence
+from typing import cast
 
 import can
 import numpy as np
@@ -119,9 +120,10 @@ class SafetyMonitor:
             if last is not None and now - last < self.min_interval_s:
                 return "too_often"
         ref = self._ref
-        prev = [ref[n] for n in names]
-        if None in prev:
+        prev_or_none = [ref[n] for n in names]
+        if None in prev_or_none:
             return "unanchored"
+        prev = cast("list[int]", prev_or_none)
         # magnitude, then rate against the references, signal by signal (the rule of
         # limits.check_command_raw, in the frame's signal order)
         reason = limits.check_command_values(values, prev, signal_limits)
