@@ -26,6 +26,27 @@ from ecu.rt import GcPauses, collect_if_idle
 from ecu.schedule import PeriodicSchedule
 
 
+def burst_phase(starts_s: list[float], period_s: float) -> float:
+    """The schedule's phase from the arrival times of a few sensor bursts' first frames.
+
+    Scheduling noise only ever delays a burst, so the earliest of the bursts that agree
+    (within a quarter period, modulo the period) is the least delayed one. A burst more
+    than half a period late (a plant catching up after a stall, typically its first
+    publications) wraps to look early, and taking the plain earliest would put every
+    release most of a period after its burst for the whole run; it does not agree with
+    the others and is left out. Among equally large groups the earliest wins.
+    """
+    best_size, best_phase = 0, starts_s[0]
+    for ref in starts_s:
+        offsets = [t - ref - round((t - ref) / period_s) * period_s for t in starts_s]
+        group = [o for o in offsets if abs(o) <= 0.25 * period_s]
+        phase = ref + min(group)
+        phase -= round((phase - starts_s[0]) / period_s) * period_s
+        if len(group) > best_size or (len(group) == best_size and phase < best_phase):
+            best_size, best_phase = len(group), phase
+    return best_phase
+
+
 class SensorBurst:
     """Says when this period's sensor burst is complete, so a cycle need not wait for the
     bus to fall idle after the burst's last frame.
@@ -273,9 +294,7 @@ class EcuRunner:
                 last_rx = now
         if not phases:
             return self.clock()
-        first = phases[0]
-        phase = min(t - round((t - first) / self.period_s) * self.period_s for t in phases)
-        t0 = phase + self.align_offset_s
+        t0 = burst_phase(phases, self.period_s) + self.align_offset_s
         while t0 < self.clock():
             t0 += self.period_s
         return t0

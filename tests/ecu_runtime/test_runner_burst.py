@@ -15,7 +15,7 @@ import pytest
 
 import dbc
 from dbc.codec import sensor_specs
-from ecu.runner import EcuRunner, SensorBurst
+from ecu.runner import EcuRunner, SensorBurst, burst_phase
 
 PERIOD_S = 0.010
 SPECS = sensor_specs()
@@ -250,3 +250,38 @@ def test_summary_event_times_are_seconds_since_the_first_release() -> None:
     assert s["foreign_first_seen_s"] == pytest.approx(0.0331, abs=1e-12)
     assert s["feedback_first_mismatch_s"] is None
     assert s["own_command_echoes"] == 7
+
+
+@pytest.mark.parametrize(("starts_ms", "phase_ms"), [
+    ([0.0, 10.0, 20.0, 30.0, 40.0], 0.0),
+    ([0.3, 10.1, 20.4, 30.2, 40.6], 0.1),  # the least delayed burst sets the phase
+    # a plant catching up after a stall: its second burst 7 ms late wraps to -3 ms
+    ([0.0, 16.95, 30.04, 40.07, 49.88], -0.12),
+    ([2.0], 2.0),
+])
+def test_burst_phase_is_the_earliest_of_the_bursts_that_agree(starts_ms: list[float],
+                                                              phase_ms: float) -> None:
+    """Oracle: the scripted start times; delays are only ever positive, so a burst that
+    wraps to look 3 ms early (7 ms late) is not the schedule's phase. (The last case is
+    what a loaded machine gave: the earliest-of-all rule released 7.7 ms after every
+    burst for the whole run.)"""
+    phase = burst_phase([t * 1e-3 for t in starts_ms], PERIOD_S)
+    assert phase == pytest.approx(phase_ms * 1e-3, abs=1e-12)
+
+
+def test_a_late_burst_during_the_alignment_does_not_shift_the_schedule() -> None:
+    """Bursts every 10 ms from t = 0, the second one 7 ms late: every release still comes
+    at its burst's start, so each cycle computes on the burst of its own period.
+    Oracle: the scripted arrival times."""
+    clock = FakeClock()
+    bus = ScriptedBus(clock)
+    core = StubCore(clock)
+    runner = EcuRunner(core, bus, period_s=PERIOD_S, clock=clock,  # type: ignore[arg-type]
+                       sleep=lambda dt: setattr(clock, "t", clock.t + dt))
+    for k in range(20):
+        send_burst(bus, k * PERIOD_S + (0.007 if k == 1 else 0.0), burst_ids(k))
+    stats = runner.run(duration_s=0.075)
+    # five burst starts seen (0, 17, 30, 40, 50 ms: the 20 ms burst follows the late one
+    # within half a period): the first release at the fifth, on the bursts' phase
+    assert runner._t0_s == pytest.approx(0.05, abs=1e-9)
+    assert stats.cycles == 8 and stats.complete_bursts == 8
