@@ -102,8 +102,10 @@ class EcuCore:
         # the receive path and the feedback check on throw-away instances: their first
         # calls load compiled kernels from the cache (4-5 ms in the first real cycle)
         receiver = dbc.SensorReceiver(clock=self.clock)
-        for frame in dbc.SensorEncoder().encode(sensors):
+        frames = dbc.SensorEncoder().encode(sensors)
+        for frame in frames:
             receiver.feed(frame)
+        dbc.SensorReceiver(clock=self.clock).feed_burst(frames)
         receiver.value()
         monitor = CommandFeedbackMonitor(self.feedback.config)
         monitor.note_commands(np.zeros(4), np.zeros(4))
@@ -118,16 +120,20 @@ class EcuCore:
         self.receiver.feed(msg)
 
     def feed_all(self, msgs: list[can.Message]) -> None:
-        """``feed`` each frame of a burst in order (one call per burst; tested equal)."""
+        """``feed`` each frame of a burst in order (one call per burst; tested equal): the
+        frames with command IDs to the foreign-sender check, the others to the receiver as
+        one burst (checked and decoded by one compiled call)."""
         command_ids = self._command_ids
         heard = self.feedback.heard
-        rx_feed = self.receiver.feed
         clock = self.clock
+        rx: list[can.Message] = []
         for msg in msgs:
             if msg.arbitration_id in command_ids:
                 heard(msg, clock())
             else:
-                rx_feed(msg)
+                rx.append(msg)
+        if rx:
+            self.receiver.feed_burst(rx)
 
     def _inputs_ok(self, now: float) -> tuple[bool, Sensors | None]:
         sensors = self.receiver.value()
@@ -185,6 +191,18 @@ class EcuCore:
         self.controller.limiter.reset(self._sent_torque_nm, self._sent_steer_rad)
 
     def _note_sent(self, frames: list[can.Message]) -> None:
+        """Record the allowed command frames as sent: the foreign-sender check's own
+        frames, and per actuator the value sent (the raw values the monitor decoded)."""
+        note = self.feedback.note_sent
+        for frame in frames:
+            note(frame)
+        targets = self._command_targets
+        torque, steer = self._sent_torque_nm, self._sent_steer_rad
+        for fid, values in self.monitor.allowed_values:
+            limits.apply_command_values(values, targets[fid], torque, steer)
+
+    def _note_sent_reference(self, frames: list[can.Message]) -> None:
+        """``_note_sent`` decoding each frame again (readable; tested equal)."""
         for frame in frames:
             self.feedback.note_sent(frame)
             values = dbc.command_values(frame)
