@@ -49,7 +49,8 @@ def build_parser() -> OneLineParser:
     p.add_argument("--compensation", default="auto", choices=["auto", "on", "off"],
                    help="eq. (24) actuator-lag compensation (auto: with objective jd only)")
     p.add_argument("--duration", type=ranged(DURATION_S), default=None,
-                   help=f"seconds to run, in {DURATION_S} (default: until SIGTERM)")
+                   help=f"seconds to run from the first sensor burst, in {DURATION_S} "
+                        "(default: until SIGTERM)")
     p.add_argument("--budget-ms", type=ranged(BUDGET_MS), default=10.0,
                    help=f"deadline budget per cycle, in {BUDGET_MS}")
     p.add_argument("--rt-priority", type=ranged(RT_PRIORITY, integer=True), default=50,

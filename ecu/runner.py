@@ -194,6 +194,7 @@ class EcuRunner:
         self.gc = GcPauses()
         self._stop = False
         self._t0_s: float | None = None  # the first release, once run() has aligned
+        self._first_burst_s: float | None = None  # the first sensor burst seen (aligning)
         self._last_sensor_rx = float("nan")
         self._last_command_sent = -math.inf
         self._sensor_ids = dbc.SENSOR_FRAME_IDS
@@ -294,15 +295,23 @@ class EcuRunner:
                 last_rx = now
         if not phases:
             return self.clock()
+        self._first_burst_s = phases[0]
         t0 = burst_phase(phases, self.period_s) + self.align_offset_s
         while t0 < self.clock():
             t0 += self.period_s
         return t0
 
     def run(self, duration_s: float | None = None, align_timeout_s: float = 10.0) -> RunnerStats:
-        """Run until ``duration_s`` has passed since the first release, or stop()."""
+        """Run until ``duration_s`` has passed since the first sensor burst, or stop().
+
+        The plant's run starts with its first burst and lasts ``duration_s``; counted from
+        the first release instead, the ECU would outlive the plant by its alignment (five
+        bursts) and end every run with that many cycles without sensor data (degraded,
+        one more and safe). Its last release is the plant's last burst.
+        """
         t0 = self._align(align_timeout_s)
         self._t0_s = t0
+        origin = t0 if self._first_burst_s is None else self._first_burst_s
         sched = PeriodicSchedule(self.period_s, self.budget_s, t0_s=t0, clock=self.clock,
                                  sleep=self.sleep)
         stats = self.stats
@@ -311,21 +320,21 @@ class EcuRunner:
         gc_pauses = self.gc
         gc_pauses.install()
         try:
-            self._loop(sched, t0, duration_s, stats, gc_pauses)
+            self._loop(sched, t0, origin, duration_s, stats, gc_pauses)
         finally:
             gc_pauses.in_window = False
             gc_pauses.remove()
         stats.missed_command_periods += sched.missed_slots
         return stats
 
-    def _loop(self, sched: PeriodicSchedule, t0: float, duration_s: float | None,
-              stats: RunnerStats, gc_pauses: GcPauses) -> None:
+    def _loop(self, sched: PeriodicSchedule, t0: float, origin: float,
+              duration_s: float | None, stats: RunnerStats, gc_pauses: GcPauses) -> None:
         """The cycles of ``run``; ``gc_pauses.in_window`` marks each release-to-send span."""
         overran = False
         cpu_clock = self.cpu_clock
         while not self._stop:
             release = sched.wait_next()
-            if duration_s is not None and release.t_release_s - t0 >= duration_s:
+            if duration_s is not None and release.t_release_s - origin > duration_s + 1e-9:
                 break
             gc_pauses.in_window = True
             stats.wake_lateness_ms.append(release.lateness_s * 1e3)

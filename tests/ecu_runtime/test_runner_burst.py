@@ -217,7 +217,7 @@ def test_echoes_of_sent_frames_are_taken_before_the_next_release() -> None:
                        sleep=lambda dt: setattr(clock, "t", clock.t + dt))
     for k in range(20):
         send_burst(bus, k * PERIOD_S, burst_ids(k))
-    stats = runner.run(duration_s=0.075)
+    stats = runner.run(duration_s=0.115)  # releases 0.04-0.11 s
     assert stats.cycles == 8 and stats.overruns == 0 and stats.complete_bursts == 8
     releases = sorted({round(t / PERIOD_S) * PERIOD_S for t, fid in core.fed_at
                        if fid in dbc.SENSOR_FRAME_IDS and t >= 0.05})
@@ -280,8 +280,24 @@ def test_a_late_burst_during_the_alignment_does_not_shift_the_schedule() -> None
                        sleep=lambda dt: setattr(clock, "t", clock.t + dt))
     for k in range(20):
         send_burst(bus, k * PERIOD_S + (0.007 if k == 1 else 0.0), burst_ids(k))
-    stats = runner.run(duration_s=0.075)
+    stats = runner.run(duration_s=0.125)  # releases 0.05-0.12 s
     # five burst starts seen (0, 17, 30, 40, 50 ms: the 20 ms burst follows the late one
     # within half a period): the first release at the fifth, on the bursts' phase
     assert runner._t0_s == pytest.approx(0.05, abs=1e-9)
     assert stats.cycles == 8 and stats.complete_bursts == 8
+
+
+def test_the_ecu_ends_with_the_plant_s_last_burst() -> None:
+    """The plant publishes at 0, 10, ..., 120 ms for a 0.12 s run; the ECU given the same
+    duration computes on each burst from its first release (the fifth, 40 ms) to the
+    plant's last, and none of its cycles goes without sensor data (counted from its first
+    release it would outlive the plant by 40 ms: four cycles without a burst at the end of
+    every run). Oracle: the scripted bursts."""
+    clock = FakeClock()
+    bus = ScriptedBus(clock)
+    runner = EcuRunner(StubCore(clock), bus, period_s=PERIOD_S, clock=clock,  # type: ignore[arg-type]
+                       sleep=lambda dt: setattr(clock, "t", clock.t + dt))
+    for k in range(13):
+        send_burst(bus, k * PERIOD_S, burst_ids(k))
+    stats = runner.run(duration_s=0.12)
+    assert stats.cycles == 9 and stats.complete_bursts == 9

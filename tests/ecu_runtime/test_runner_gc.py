@@ -123,7 +123,7 @@ def test_frozen_manual_collector_never_runs_inside_a_deadline_window(collector) 
     gc.set_threshold(5, 1, 1)  # an automatic pass would come every few allocations
     rt.configure_realtime(priority=None, fallback_nice=None)
     runner, core, _ = make_runner()
-    runner.run(duration_s=0.5, align_timeout_s=0.1)
+    runner.run(duration_s=0.53, align_timeout_s=0.1)  # releases 0.04-0.53 s
     g = runner.summary()["gc"]
     assert runner.stats.cycles == 50
     assert all(core.window_seen)  # the monitor's window is open while the core computes
