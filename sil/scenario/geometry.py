@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from types import ModuleType
 
 import numpy as np
 
@@ -26,11 +27,11 @@ def project_to_path(
 
     The error is the Euclidean distance to the nearest point of the polyline
     (segments between consecutive samples, ends clamped), signed by the side:
-    positive when the point is left of the local segment direction. Vectorised
-    coarse-to-fine search: the four nearest vertices among about 256 evenly spaced
-    ones, then an exact search over the segments within two coarse strides of each,
-    which is exact for paths whose curvature radius exceeds the coarse spacing, also
-    where the path passes near itself.
+    positive when the point is left of the local segment direction. Coarse-to-fine
+    search: the four nearest vertices among about 256 evenly spaced ones, then an
+    exact search over the segments within two coarse strides of each, which is exact
+    for paths whose curvature radius exceeds the coarse spacing, also where the path
+    passes near itself.
 
     ``along=True`` treats the points as a car's trace in time order: where the nearest
     point jumps in station (a path that passes over itself: a circle's later laps lie on
@@ -38,7 +39,23 @@ def project_to_path(
     path around the previous point's station instead, if that stretch is within
     ``_ALONG_TOL_M`` of the nearest distance. Paths that never come near themselves give
     the same result either way.
+
+    The fine search and the along-track pass run as compiled kernels
+    (``sil.scenario._geometry_kernels``); :func:`project_to_path_reference` is the
+    readable numpy form they are tested bit-identical to.
     """
+    return _project(path, x_m, y_m, along, compiled=True)
+
+
+def project_to_path_reference(
+    path: PathReference, x_m: np.ndarray, y_m: np.ndarray, along: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """The numpy reference of :func:`project_to_path` (same results, to the bit)."""
+    return _project(path, x_m, y_m, along, compiled=False)
+
+
+def _project(path: PathReference, x_m: np.ndarray, y_m: np.ndarray, along: bool,
+             compiled: bool) -> tuple[np.ndarray, np.ndarray]:
     x = np.atleast_1d(np.asarray(x_m, dtype=float))
     y = np.atleast_1d(np.asarray(y_m, dtype=float))
     px, py, ps = path.x_m, path.y_m, path.s_m
@@ -56,39 +73,67 @@ def project_to_path(
     xf_all, yf_all = x[finite], y[finite]
     if xf_all.size == 0:
         return s_out, e_out
-    # the fine search holds (points x candidates x 4 strides) values per array, and the
-    # stride grows with the path's length: points go in blocks that bound it (a 10 min
-    # circle would otherwise need tens of GB)
+    # points go in blocks that bound the memory: the reference's fine search holds
+    # (points x candidates x 4 strides) values per array, and the stride grows with the
+    # path's length (a 10 min circle would otherwise need tens of GB); the compiled
+    # search holds only the coarse distances (points x coarse vertices)
     n_cand = min(_COARSE_CANDIDATES, coarse.size)
-    block = max(1, _BLOCK_ELEMENTS // (n_cand * (4 * stride + 1) + coarse.size))
+    fine = 0 if compiled else n_cand * (4 * stride + 1)
+    block = max(1, _BLOCK_ELEMENTS // (fine + coarse.size))
     s_fin = np.empty(xf_all.size)
     e_fin = np.empty(xf_all.size)
+    pxc, pyc = px[coarse], py[coarse]
     for lo in range(0, xf_all.size, block):
         hi = min(lo + block, xf_all.size)
-        s_fin[lo:hi], e_fin[lo:hi] = _project_block(
-            px, py, ps, coarse, stride, n_cand, xf_all[lo:hi], yf_all[lo:hi])
+        xf, yf = xf_all[lo:hi], yf_all[lo:hi]
+        cand = _candidates(pxc, pyc, coarse, n_cand, xf, yf)
+        if compiled:
+            _kernels().project_fine(px, py, ps, cand, stride, xf, yf, s_fin[lo:hi],
+                                    e_fin[lo:hi])
+        else:
+            s_fin[lo:hi], e_fin[lo:hi] = _project_block_reference(
+                px, py, ps, cand, stride, xf, yf)
     s_out[finite] = s_fin
     e_out[finite] = e_fin
     if along:
-        _follow_along(path, x, y, s_out, e_out)
+        if compiled:
+            _kernels().follow_along(px, py, ps, x, y, s_out, e_out, _ALONG_JUMP_M,
+                                    _ALONG_WINDOW_M, _ALONG_TOL_M)
+        else:
+            _follow_along_reference(path, x, y, s_out, e_out)
     return s_out, e_out
+
+
+def _kernels() -> ModuleType:
+    """The compiled kernels, imported on first use (numba stays off the import path)."""
+    from sil.scenario import _geometry_kernels
+
+    return _geometry_kernels
+
+
+def _candidates(pxc: np.ndarray, pyc: np.ndarray, coarse: np.ndarray, n_cand: int,
+                xf: np.ndarray, yf: np.ndarray) -> np.ndarray:
+    """The ``n_cand`` nearest coarse vertices of each point, (n, n_cand) path indices.
+
+    The few nearest, not only the nearest: on a path that passes near itself (a
+    circle's laps, its entry) the nearest coarse vertex can lie on the wrong part while
+    the true nearest point sits between two coarse vertices of another."""
+    d2c = (xf[:, None] - pxc) ** 2 + (yf[:, None] - pyc) ** 2
+    nearest = np.argpartition(d2c, n_cand - 1, axis=1)[:, :n_cand]
+    return coarse[nearest]
 
 
 _COARSE_SPACING_M = 5.0  # the widest spacing of the coarse search's vertices
 _BLOCK_ELEMENTS = 1 << 21  # values per array of one block's fine search (16 MB of floats)
 
 
-def _project_block(px: np.ndarray, py: np.ndarray, ps: np.ndarray, coarse: np.ndarray,
-                   stride: int, n_cand: int, xf: np.ndarray, yf: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Station and signed error of finite points ``xf, yf`` (see :func:`project_to_path`)."""
+def _project_block_reference(px: np.ndarray, py: np.ndarray, ps: np.ndarray,
+                             j: np.ndarray, stride: int, xf: np.ndarray, yf: np.ndarray
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """Station and signed error of finite points ``xf, yf`` from their candidate
+    vertices ``j`` (n, n_cand): every segment within two strides of each, the nearest
+    (the first of equals, in candidate then segment order)."""
     m = px.size
-    d2c = (xf[:, None] - px[coarse]) ** 2 + (yf[:, None] - py[coarse]) ** 2
-    # The few nearest coarse vertices, not only the nearest: on a path that passes near
-    # itself (a circle's laps, its entry) the nearest coarse vertex can lie on the wrong
-    # part while the true nearest point sits between two coarse vertices of another.
-    nearest = np.argpartition(d2c, n_cand - 1, axis=1)[:, :n_cand]
-    j = coarse[nearest]  # (n, n_cand)
     offsets = np.arange(-2 * stride, 2 * stride + 1)
     seg = np.clip(j[:, :, None] + offsets, 0, m - 2).reshape(xf.size, -1)
     ax, ay = px[seg], py[seg]
@@ -114,7 +159,7 @@ _ALONG_WINDOW_M = 10.0  # the stretch searched around the previous station, each
 _ALONG_TOL_M = 0.5  # accept the stretch's point if at most this much farther than the nearest
 
 
-def _follow_along(path: PathReference, x: np.ndarray, y: np.ndarray, s_out: np.ndarray,
+def _follow_along_reference(path: PathReference, x: np.ndarray, y: np.ndarray, s_out: np.ndarray,
                   e_out: np.ndarray) -> None:
     """Replace station jumps of a time-ordered trace by the projection near the previous
     station (in place); see :func:`project_to_path`."""

@@ -318,8 +318,13 @@ def reference_yaw_rate(reference: PathReference | YawRateReference, trace: Trace
     if isinstance(reference, YawRateReference):
         return np.interp(trace["t_s"], reference.t_s, reference.yaw_rate_rad_s)
     s, _ = project_to_path(reference, trace["x_m"], trace["y_m"], along=True)
-    kappa = np.interp(s, reference.s_m, reference.curvature_1pm)
-    speed = np.interp(s, reference.s_m, reference.speed_mps)
+    return _path_yaw_rate(reference, s)
+
+
+def _path_yaw_rate(reference: PathReference, s_m: np.ndarray) -> np.ndarray:
+    """Curvature x reference speed at stations ``s_m`` [rad/s]."""
+    kappa = np.interp(s_m, reference.s_m, reference.curvature_1pm)
+    speed = np.interp(s_m, reference.s_m, reference.speed_mps)
     return kappa * speed
 
 
@@ -353,13 +358,15 @@ def summarize(maneuver: Maneuver, trace: Trace) -> dict[str, object]:
     """
     t = trace["t_s"]
     r = trace["yaw_rate_rad_s"]
-    r_ref = reference_yaw_rate(maneuver.reference, trace)
     out: dict[str, object] = {"maneuver": maneuver.name, "rows": len(trace)}
     if isinstance(maneuver.reference, PathReference):
-        e = lateral_error(maneuver.reference, trace["x_m"], trace["y_m"], along=True)
+        # one projection serves both the reference yaw rate and the lateral error
+        s, e = project_to_path(maneuver.reference, trace["x_m"], trace["y_m"], along=True)
+        r_ref = _path_yaw_rate(maneuver.reference, s)
         out["max_lateral_error_m"] = _finite_or_none(max_abs(e))
         out["mean_lateral_error_m"] = _finite_or_none(mean_abs(e))
     else:
+        r_ref = reference_yaw_rate(maneuver.reference, trace)
         out["max_lateral_error_m"] = None
         out["mean_lateral_error_m"] = None
     out["max_yaw_rate_error_deg_s"] = _finite_or_none(math.degrees(max_abs(r - r_ref)))
