@@ -53,11 +53,13 @@ bit-exact; NaN is written ``nan``.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
+import orjson
 
 WHEEL_NAMES: tuple[str, str, str, str] = ("FL", "FR", "RL", "RR")
 AFV_VERTICES = 24  # the AFV's K = 24 hull points (ecu.allocation.afv.N_POINTS)
@@ -242,7 +244,31 @@ class Trace:
         return {name: np.array(self[name]) for name in self._data}
 
     def to_csv(self, path: str | Path) -> None:
-        """Write the documented CSV format (bit-exact floats)."""
+        """Write the documented CSV format (bit-exact floats): the bytes of
+        :meth:`to_csv_reference`, written a block of rows at a time.
+
+        Floats in [1e-4, 1e16) and zeros are formatted in C by ``orjson`` (shortest
+        round-trip digits in positional notation, which is what ``repr`` writes there);
+        every other value (NaN, infinities, tiny and huge magnitudes, which ``repr``
+        writes in its own exponent format) goes through ``repr`` itself.
+        """
+        names = list(self._data)
+        if not names:
+            self.to_csv_reference(path)
+            return
+        header = io.StringIO(newline="")
+        csv.writer(header).writerow(names)
+        with Path(path).open("wb") as fh:
+            fh.write(header.getvalue().encode())
+            for a in range(0, self._n, _CSV_BLOCK_ROWS):
+                b = min(a + _CSV_BLOCK_ROWS, self._n)
+                block = np.empty((b - a, len(names)))
+                for j, n in enumerate(names):
+                    block[:, j] = self._data[n][a:b]
+                fh.write(_csv_rows(block))
+
+    def to_csv_reference(self, path: str | Path) -> None:
+        """The CSV writer :meth:`to_csv` is tested byte-identical to: ``repr`` per value."""
         names = list(self._data)
         with Path(path).open("w", newline="") as fh:
             csv.writer(fh).writerow(names)
@@ -278,3 +304,30 @@ class Trace:
             trace._data[name] = table[:, j].copy()
         trace._n = trace._cap = len(rows)
         return trace
+
+
+_CSV_BLOCK_ROWS = 2048
+# stands in for the values repr must format; a tiny magnitude, so orjson writes it in
+# exponent form, which no value in the positional range ever takes
+_CSV_SENTINEL = -1.2345678901234567e-300
+_CSV_SENTINEL_TOKEN = orjson.dumps(_CSV_SENTINEL)
+
+
+def _csv_rows(block: np.ndarray) -> bytes:
+    """CSV lines (CRLF) of a (rows, columns) float64 block, each value as ``repr`` writes it."""
+    mag = np.abs(block)
+    with np.errstate(invalid="ignore"):
+        positional = ((mag >= 1e-4) & (mag < 1e16)) | (block == 0.0)
+    special = ~positional  # NaN compares false: special
+    work = np.where(special, _CSV_SENTINEL, block)
+    body = orjson.dumps(work, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]
+    body = body.replace(b"],[", b"\r\n") + b"\r\n"
+    if not special.any():
+        return body
+    pieces = body.split(_CSV_SENTINEL_TOKEN)
+    tokens = [repr(v).encode() for v in block[special].tolist()]  # row-major order
+    out = [pieces[0]]
+    for tok, piece in zip(tokens, pieces[1:], strict=True):
+        out.append(tok)
+        out.append(piece)
+    return b"".join(out)
