@@ -30,8 +30,10 @@ frame's rate allowance, never narrows it), so a loss never shows as a violation.
 
 from __future__ import annotations
 
+import struct
+import zlib
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -261,10 +263,100 @@ def check_blf(path: Path, frames_sent: int | None = None, **kwargs) -> BusCheck:
     wire (None when unknown), compared with the frames in the log. A missing log is an
     empty one."""
     if path.exists():
-        with can.BLFReader(str(path)) as reader:
-            result = check_frames(reader, **kwargs)  # streamed: a long log is never in memory
+        frames = _read_plain_blf(path)
+        if frames is not None:
+            result = check_frames(frames, **kwargs)
+        else:
+            with can.BLFReader(str(path)) as reader:
+                result = check_frames(reader, **kwargs)  # streamed: never all in memory
     else:
         result = check_frames([], **kwargs)
     if frames_sent is not None:
         result.frames_lost_in_log = max(0, frames_sent - result.frames)
     return result
+
+
+class _SensorFrame:
+    """A sensor frame as the checks see it: its ID and receive time only."""
+
+    __slots__ = ("arbitration_id", "timestamp")
+
+    def __init__(self, arbitration_id: int, timestamp: float) -> None:
+        self.arbitration_id = arbitration_id
+        self.timestamp = timestamp
+
+
+_BLF_HEADER = struct.Struct("<4sLBBBBBBBBQQLL8H8H")
+_BLF_OBJ_BASE = struct.Struct("<4sHHLL")
+_BLF_CONTAINER = struct.Struct("<H6xL4x")
+_BLF_LOG_CONTAINER, _BLF_CAN_MESSAGE, _BLF_CAN_MESSAGE2 = 10, 1, 86
+# one classic CAN object with a version-1 header, as python-can's BLFWriter writes it
+_BLF_CAN_RECORD = np.dtype([
+    ("sig", "S4"), ("header_size", "<u2"), ("header_version", "<u2"), ("obj_size", "<u4"),
+    ("obj_type", "<u4"), ("flags", "<u4"), ("client", "<u2"), ("version", "<u2"),
+    ("stamp", "<u8"), ("channel", "<u2"), ("msg_flags", "u1"), ("dlc", "u1"),
+    ("can_id", "<u4"), ("data", "S8")])
+
+
+def _read_plain_blf(path: Path) -> Iterator | None:
+    """The frames of a BLF log whose objects are all classic CAN messages with
+    version-1 headers (what the rig's logger writes), read at once with numpy: sensor
+    frames as ``_SensorFrame``, the others as ``can.Message`` with python-can's
+    timestamp, ID, DLC and data. None for any other log (python-can reads those)."""
+    raw = path.read_bytes()
+    if len(raw) < _BLF_HEADER.size or raw[:4] != b"LOGG":
+        return None
+    header = _BLF_HEADER.unpack_from(raw)
+    start_s = can.io.blf.systemtime_to_timestamp(header[14:22])
+    pos = header[1]
+    chunks = []
+    while pos < len(raw):
+        if len(raw) - pos < _BLF_OBJ_BASE.size:
+            return None
+        sig, _, _, obj_size, obj_type = _BLF_OBJ_BASE.unpack_from(raw, pos)
+        if sig != b"LOBJ" or obj_type != _BLF_LOG_CONTAINER or obj_size < 32:
+            return None
+        body = raw[pos + _BLF_OBJ_BASE.size : pos + obj_size]
+        method, _ = _BLF_CONTAINER.unpack_from(body)
+        data = body[_BLF_CONTAINER.size :]
+        if method == 2:
+            data = zlib.decompressobj().decompress(data)
+        elif method != 0:
+            return None
+        chunks.append(data)
+        pos += obj_size + obj_size % 4
+    data = b"".join(chunks)
+    size = _BLF_CAN_RECORD.itemsize
+    if len(data) % size:
+        return None
+    rec = np.frombuffer(data, dtype=_BLF_CAN_RECORD)
+    if not (np.all(rec["sig"] == b"LOBJ") and np.all(rec["header_version"] == 1)
+            and np.all(rec["obj_size"] == size)
+            and np.all((rec["obj_type"] == _BLF_CAN_MESSAGE)
+                       | (rec["obj_type"] == _BLF_CAN_MESSAGE2))
+            and np.all(rec["stamp"] < 2**53) and np.all(rec["dlc"] <= 8)):
+        return None
+    # python-can: float(Decimal(stamp) * 1e-5 or 1e-9) + start, and a correctly rounded
+    # division of an exact integer by 1e5 or 1e9 is that same double
+    stamp = rec["stamp"].astype(np.float64)
+    t = np.where(rec["flags"] == 1, stamp / 1e5, stamp / 1e9) + start_s
+    return _frames(rec, t)
+
+
+def _frames(rec: np.ndarray, t: np.ndarray) -> Iterator:
+    sensor_ids = dbc.SENSOR_FRAME_IDS
+    ids = (rec["can_id"] & 0x1FFFFFFF).tolist()
+    ext = (rec["can_id"] & 0x80000000).astype(bool).tolist()
+    flags = rec["msg_flags"].tolist()
+    dlcs = rec["dlc"].tolist()
+    datas = rec["data"]
+    channels = rec["channel"].tolist()
+    for i, (fid, ts) in enumerate(zip(ids, t.tolist(), strict=True)):
+        if fid in sensor_ids and not ext[i]:
+            yield _SensorFrame(fid, ts)
+            continue
+        dlc = dlcs[i]
+        yield can.Message(timestamp=ts, arbitration_id=fid, is_extended_id=ext[i],
+                          is_remote_frame=bool(flags[i] & 0x80), is_rx=not bool(flags[i] & 0x1),
+                          dlc=dlc, data=datas[i].ljust(8, b"\0")[:dlc],
+                          channel=channels[i] - 1)

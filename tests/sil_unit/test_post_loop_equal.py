@@ -109,3 +109,43 @@ def test_csv_writer_without_columns_matches_the_reference(tmp_path) -> None:
     trace.to_csv(tmp_path / "fast.csv")
     trace.to_csv_reference(tmp_path / "ref.csv")
     assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "ref.csv").read_bytes()
+
+
+@pytest.mark.parametrize("name", list(RUNS))
+def test_bus_check_reads_the_log_as_python_can_does(runs, name) -> None:
+    """Oracle: python-can's BLFReader; every frame's ID, time and data equal, and the
+    check's verdict the same as from the reader's frames."""
+    import can
+
+    from sil.rig import buscheck
+
+    _, d = runs[name]
+    fast = list(buscheck._read_plain_blf(d / "bus.blf"))
+    with can.BLFReader(str(d / "bus.blf")) as reader:
+        slow = list(reader)
+    assert len(fast) == len(slow) > 0
+    for a, b in zip(fast, slow, strict=True):
+        assert (a.arbitration_id, a.timestamp) == (b.arbitration_id, b.timestamp)
+        if isinstance(a, can.Message):
+            assert (a.data, a.dlc, a.is_extended_id, a.channel) == (
+                b.data, b.dlc, b.is_extended_id, b.channel)
+    with can.BLFReader(str(d / "bus.blf")) as reader:
+        want = buscheck.check_frames(reader).as_dict()
+    assert buscheck.check_blf(d / "bus.blf").as_dict() == want
+
+
+def test_bus_check_falls_back_to_python_can_for_other_logs(tmp_path) -> None:
+    """A log with an object the fast reader does not handle (an error frame) is read by
+    python-can, with the same result as from its frames."""
+    import can
+
+    from sil.rig import buscheck
+
+    path = tmp_path / "bus.blf"
+    with can.BLFWriter(str(path)) as w:
+        w.on_message_received(can.Message(timestamp=1.0, arbitration_id=0x123, data=b"\x01"))
+        w.on_message_received(can.Message(timestamp=1.1, is_error_frame=True))
+    assert buscheck._read_plain_blf(path) is None
+    with can.BLFReader(str(path)) as reader:
+        want = buscheck.check_frames(reader).as_dict()
+    assert buscheck.check_blf(path).as_dict() == want
