@@ -42,9 +42,13 @@ def project_to_path(
 
     The fine search and the along-track pass run as compiled kernels
     (``sil.scenario._geometry_kernels``); :func:`project_to_path_reference` is the
-    readable numpy form they are tested bit-identical to.
+    readable numpy form they are tested bit-identical to. A small search (a short
+    run's trace) takes the numpy form: it finishes before the kernels would have loaded.
     """
-    return _project(path, x_m, y_m, along, compiled=True)
+    n = int(np.size(x_m))
+    m = path.x_m.size
+    fine = n * _COARSE_CANDIDATES * (4 * _stride(path) + 1) + n * (m // max(_stride(path), 1))
+    return _project(path, x_m, y_m, along, compiled=fine >= _COMPILED_MIN_ELEMENTS)
 
 
 def project_to_path_reference(
@@ -60,12 +64,7 @@ def _project(path: PathReference, x_m: np.ndarray, y_m: np.ndarray, along: bool,
     y = np.atleast_1d(np.asarray(y_m, dtype=float))
     px, py, ps = path.x_m, path.y_m, path.s_m
     m = px.size
-    # about 256 coarse vertices, but never farther apart than _COARSE_SPACING_M: on a long
-    # path (a 10 min circle's laps) a wider spacing exceeds the curvature radius the search
-    # is exact for, and the first points found a lap several metres away
-    ds = (ps[-1] - ps[0]) / max(m - 1, 1)
-    cap = max(1, int(_COARSE_SPACING_M / ds)) if ds > 0 else m
-    stride = max(1, min(m // 256, cap))
+    stride = _stride(path)
     coarse = np.unique(np.append(np.arange(0, m, stride), m - 1))
     s_out = np.full(x.shape, math.nan)
     e_out = np.full(x.shape, math.nan)
@@ -102,6 +101,23 @@ def _project(path: PathReference, x_m: np.ndarray, y_m: np.ndarray, along: bool,
         else:
             _follow_along_reference(path, x, y, s_out, e_out)
     return s_out, e_out
+
+
+def _stride(path: PathReference) -> int:
+    """Vertex stride of the coarse search: about 256 coarse vertices, but never farther
+    apart than _COARSE_SPACING_M. On a long path (a 10 min circle's laps) a wider spacing
+    exceeds the curvature radius the search is exact for, and the first points found a
+    lap several metres away."""
+    ps = path.s_m
+    m = ps.size
+    ds = (ps[-1] - ps[0]) / max(m - 1, 1)
+    cap = max(1, int(_COARSE_SPACING_M / ds)) if ds > 0 else m
+    return max(1, min(m // 256, cap))
+
+
+# values of the search (fine segments plus coarse distances) from which the compiled
+# kernels beat the numpy form including their load from numba's cache (about 0.3 s)
+_COMPILED_MIN_ELEMENTS = 2_000_000
 
 
 def _kernels() -> ModuleType:

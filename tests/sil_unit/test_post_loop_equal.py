@@ -54,7 +54,7 @@ def test_compiled_projection_is_bit_identical_to_the_reference(runs, name, along
     for path_name in ("dlc", "circle"):
         ref = maneuvers.build(path_name, **({"duration_s": 30.0} if path_name == "circle"
                                             else {})).reference
-        fast = geometry.project_to_path(ref, x, y, along=along)
+        fast = geometry._project(ref, x, y, along, compiled=True)
         slow = geometry.project_to_path_reference(ref, x, y, along=along)
         for a, b in zip(fast, slow, strict=True):
             np.testing.assert_array_equal(bits(a), bits(b))
@@ -66,7 +66,7 @@ def test_compiled_projection_in_small_blocks_is_bit_identical(runs, monkeypatch)
     man = validate.check_config(RUNS["circle"])
     slow = geometry.project_to_path_reference(man.reference, trace["x_m"], trace["y_m"], True)
     monkeypatch.setattr(geometry, "_BLOCK_ELEMENTS", 3000)
-    fast = geometry.project_to_path(man.reference, trace["x_m"], trace["y_m"], True)
+    fast = geometry._project(man.reference, trace["x_m"], trace["y_m"], True, compiled=True)
     for a, b in zip(fast, slow, strict=True):
         np.testing.assert_array_equal(bits(a), bits(b))
 
@@ -149,3 +149,15 @@ def test_bus_check_falls_back_to_python_can_for_other_logs(tmp_path) -> None:
     with can.BLFReader(str(path)) as reader:
         want = buscheck.check_frames(reader).as_dict()
     assert buscheck.check_blf(path).as_dict() == want
+
+
+def test_projection_takes_the_kernels_for_a_large_search_only(monkeypatch) -> None:
+    """Either form gives the same bits; the choice follows the search's size."""
+    used = []
+    real = geometry._project
+    monkeypatch.setattr(geometry, "_project",
+                        lambda *a, compiled: used.append(compiled) or real(*a, compiled=compiled))
+    ref = maneuvers.build("circle", duration_s=120.0).reference
+    geometry.project_to_path(ref, ref.x_m[:10], ref.y_m[:10])
+    geometry.project_to_path(ref, ref.x_m, ref.y_m)
+    assert used == [False, True]
