@@ -18,6 +18,8 @@ from numba import njit
 
 from ecu.numeric import V_MIN_MPS
 
+from ._interior_kernel import interior_optimum
+
 
 @njit(cache=True)
 def build_qp(
@@ -243,3 +245,60 @@ def scale_vertices(vertices: np.ndarray, scale: np.ndarray) -> np.ndarray:
             out[w, j, 0] = vertices[w, j, 0] * s
             out[w, j, 1] = vertices[w, j, 1] * s
     return out
+
+
+@njit(cache=True)
+def cycle_qp_objective(
+    shift: bool, d_in: np.ndarray, steer_in: np.ndarray, fz_in: np.ndarray,
+    fp_in: np.ndarray, mu: float, vx: float, fz_min: float,
+    a: float, b: float, track: float, dinv: np.ndarray, relax_x: np.ndarray,
+    relax_y: np.ndarray, tau_drive: float, tau_brake: float, tau_steer: float,
+    brake_from_n: float, q: np.ndarray, rho: float, kd_over_fs: float, null_w: float,
+    scale_prev2: np.ndarray, scale_prev: np.ndarray, fp_prev: np.ndarray,
+    d: np.ndarray, steer: np.ndarray, fz: np.ndarray, fp: np.ndarray,
+    M: np.ndarray, ms: np.ndarray, ds: np.ndarray, scale: np.ndarray, u_prev: np.ndarray,
+    tau: np.ndarray, P: np.ndarray, c: np.ndarray,
+) -> None:
+    """The cycle's objective in one call: (if ``shift``) the previous scale and force history
+    moved back one cycle, then :func:`sanitise_and_build_qp` and :func:`add_null_term`."""
+    if shift:
+        for j in range(8):
+            scale_prev2[j] = scale_prev[j]
+            scale_prev[j] = scale[j]
+            fp_prev[j] = fp[j]
+    sanitise_and_build_qp(d_in, steer_in, fz_in, fp_in, mu, vx, fz_min, a, b, track, dinv,
+                          relax_x, relax_y, tau_drive, tau_brake, tau_steer, brake_from_n,
+                          q, rho, kd_over_fs, d, steer, fz, fp, M, ms, ds, scale, u_prev,
+                          tau, P, c)
+    add_null_term(ms, null_w, P)
+
+
+@njit(cache=True)
+def cycle_qp_constraints(
+    normals: np.ndarray, offsets: np.ndarray, fp: np.ndarray, fp_prev: np.ndarray,
+    scale_prev2: np.ndarray, scale_prev: np.ndarray, scale: np.ndarray, move_w: float,
+    move_u0: float, move_k: float, move_x: float, anchor: np.ndarray, G: np.ndarray,
+    h: np.ndarray, P: np.ndarray, c: np.ndarray, try_interior: bool, L: np.ndarray,
+    x: np.ndarray,
+) -> bool:
+    """The rest of the cycle's QP once the constraint set is prepared, in one call.
+
+    :func:`assemble_rows`; the move term's anchor (``fp``, or with ``move_x > 0`` the
+    extrapolated utilisation fp + x (fp - fp_prev scale_prev / scale_prev2), the allocator's
+    numpy arithmetic op by op) and :func:`add_move_term`; then, if ``try_interior``,
+    :func:`._interior_kernel.interior_optimum` into x. Returns whether x is that optimum."""
+    assemble_rows(normals, offsets, G, h)
+    if move_w > 0.0:
+        a = fp
+        if move_x > 0.0 and scale_prev2[0] > 0.0:
+            for j in range(8):
+                t = fp_prev[j] * scale_prev[j]
+                t = t / scale_prev2[j]
+                t = fp[j] - t
+                t = t * move_x
+                anchor[j] = t + fp[j]
+            a = anchor
+        add_move_term(a, scale_prev, scale, normals, offsets, move_w, move_u0, move_k, P, c)
+    if not try_interior:
+        return False
+    return interior_optimum(P, c, G, h, L, x)

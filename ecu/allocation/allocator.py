@@ -26,7 +26,15 @@ import numpy as np
 from ecu.calibration import Calibration
 from ecu.numeric import all_finite
 
-from ._qp_kernel import add_move_term, add_null_term, assemble_rows, sanitise_and_build_qp
+from ._qp_kernel import (
+    add_move_term,
+    add_null_term,
+    assemble_rows,
+    cycle_qp_constraints,
+    cycle_qp_objective,
+    halfplane_violation,
+    sanitise_and_build_qp,
+)
 from .afv import AfvConstraint
 from .constraints import (
     BoxConstraint,
@@ -184,6 +192,12 @@ class Allocator:
         self._steer = np.zeros(4)
         self._fz = np.zeros(4)
         self._fp = np.zeros(8)
+        cs = self.constraint
+        # the circle accepts its own refinement tolerance (then scales onto the circle)
+        self._accept_tol = max(self._feas_tol, cs.accept_tol)
+        # the base class's half-plane violation, called on the kernel directly
+        self._violation = (self._halfplane_violation
+                           if type(cs).violation is ConstraintSet.violation else cs.violation)
 
     # -- helpers --------------------------------------------------------------------------
     def _assemble_constraints(self) -> None:
@@ -206,7 +220,100 @@ class Allocator:
         f_prev: np.ndarray,
         inputs: ConstraintInputs | None = None,
     ) -> AllocationResult:
-        """Allocate demand [sum Fx N, sum Fy N, sum Mz Nm] to eight wheel-frame tire forces."""
+        """Allocate demand [sum Fx N, sum Fy N, sum Mz Nm] to eight wheel-frame tire forces.
+
+        The steps of :meth:`solve_reference` (same arithmetic, same results), with the QP
+        build fused into two compiled calls around the constraint set's ``prepare``."""
+        t0 = time.perf_counter()
+        mu = self._sanitise_mu(mu)
+        vx = float(inputs.vx_mps) if inputs is not None else 0.0
+        d_in = _as_f64(demand, 3)
+        steer_in = _as_f64(steer_rad, 4)
+        fz_in = _as_f64(fz_hat, 4)
+        fp_in = _as_f64(f_prev, 8)
+        if d_in is None or steer_in is None or fz_in is None or fp_in is None:
+            d_in = np.array(demand, dtype=float).reshape(3)
+            steer_in = _finite4(steer_rad, 0.0)
+            fz_in = _finite4(fz_hat, self._fz_min)
+            fp_in = np.array(f_prev, dtype=float).reshape(8)
+        obj = self.objective
+        scale = self._scale
+        fp = self._fp
+        P = self._P
+        c = self._c
+        G = self._G
+        h = self._h
+        cycle_qp_objective(
+            self._solved_once, d_in, steer_in, fz_in, fp_in, mu, vx, self._fz_min, self._a,
+            self._b, self._track, self._dinv, self._relax_x, self._relax_y, *self._taus,
+            self._brake_from_n, obj.q, obj.rho, obj.rate_gain, self._null_w,
+            self._scale_prev2, self._scale_prev, self._fp_prev, self._d, self._steer,
+            self._fz, fp, self.M, self._ms, self._ds, scale, self._u_prev, self._tau, P, c)
+        self._solved_once = True
+        cs = self.constraint
+        cs.prepare(self._fz, mu, inputs)
+        qp = self.qp
+        interior = cycle_qp_constraints(
+            cs.normals, cs.offsets, fp, self._fp_prev, self._scale_prev2, self._scale_prev,
+            scale, self._move_w, self._move_u0, self._move_k, self._move_x, self._anchor,
+            G, h, P, c, qp.exact_interior, qp.chol, qp.x)
+        t1 = time.perf_counter()
+
+        status, total_iter = qp.interior_solved() if interior else qp.solve_piqp(P, c, G, h)
+        solves = 1
+        if cs.iterative:
+            while status == SOLVED and cs.refine(qp.x):
+                self._assemble_constraints()
+                status, it = qp.solve(P, c, G, h)
+                total_iter += it
+                solves += 1
+        u = qp.x.copy()
+
+        finite = all_finite(u.tolist())
+        accept = self._accept_tol
+        violation = self._violation
+        if status == SOLVED and finite and violation(u) <= accept:
+            fallback = "none"
+            u = cs.finalize(u)
+        elif cs.iterative and status == SOLVED and finite:
+            fallback = "projected"
+            u = cs.project(u)
+        elif finite and violation(u) <= accept:
+            fallback = "iterate"
+            u = cs.finalize(u)
+        elif finite:
+            fallback = "projected"
+            u = cs.project(u)
+        else:
+            fallback = "previous"
+            u = cs.project(self._u_prev)
+        if not all_finite(u.tolist()):
+            u = cs.project(np.zeros(8))
+            if not all_finite(u.tolist()):
+                u = np.zeros(8)
+        f = u * scale
+        polys = cs.scaled_polygons(scale)
+        t2 = time.perf_counter()
+        return AllocationResult(f, status, total_iter, fallback, polys, (t1 - t0) * 1e6,
+                                (t2 - t1) * 1e6, self.M @ f, solves)
+
+    def _halfplane_violation(self, u: np.ndarray) -> float:
+        """``ConstraintSet.violation`` of the allocator's own contiguous (8,) iterate."""
+        cs = self.constraint
+        return float(halfplane_violation(cs.normals, cs.offsets, u))
+
+    def solve_reference(
+        self,
+        demand: np.ndarray,
+        steer_rad: np.ndarray,
+        fz_hat: np.ndarray,
+        mu: float,
+        f_prev: np.ndarray,
+        inputs: ConstraintInputs | None = None,
+    ) -> AllocationResult:
+        """``solve`` as the readable sequence of steps (one call per step): its oracle.
+
+        Each instance should use one of the two (they keep the same per-cycle history)."""
         t0 = time.perf_counter()
         mu = self._sanitise_mu(mu)
         vx = float(inputs.vx_mps) if inputs is not None else 0.0

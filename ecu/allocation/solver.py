@@ -33,14 +33,24 @@ class PiqpSolver:
         self._ready = False
         self.exact_interior = exact_interior
         self.interior = False  # the last solve was the exact interior optimum (no piqp)
-        self._L = np.zeros((n, n))
+        self.chol = np.zeros((n, n))  # work space of the interior check's Cholesky factor
         self.x = np.zeros(n)
 
     def solve(self, P: np.ndarray, c: np.ndarray, G: np.ndarray, h: np.ndarray) -> tuple[int, int]:
         """Solve; returns (status, iterations). The iterate is in ``self.x`` (a copy)."""
-        if self.exact_interior and interior_optimum(P, c, G, h, self._L, self.x):
-            self.interior = True
-            return SOLVED, 0
+        if self.exact_interior and interior_optimum(P, c, G, h, self.chol, self.x):
+            return self.interior_solved()
+        return self.solve_piqp(P, c, G, h)
+
+    def interior_solved(self) -> tuple[int, int]:
+        """Record that ``self.x`` holds the exact interior optimum (found by the caller with
+        ``interior_optimum(P, c, G, h, self.chol, self.x)``): solved, 0 iterations."""
+        self.interior = True
+        return SOLVED, 0
+
+    def solve_piqp(self, P: np.ndarray, c: np.ndarray, G: np.ndarray,
+                   h: np.ndarray) -> tuple[int, int]:
+        """piqp alone (no interior check); returns (status, iterations), iterate in ``self.x``."""
         self.interior = False
         s = self._solver
         if self._ready:
