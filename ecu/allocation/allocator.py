@@ -47,7 +47,7 @@ from .objectives import DynamicsObjective, Objective
 from .solver import SOLVED, PiqpSolver
 
 
-@dataclass
+@dataclass(slots=True)
 class AllocationResult:
     """One cycle's allocation, in newtons (wheel frames), with solver diagnostics.
 
@@ -196,6 +196,7 @@ class Allocator:
         # the circle accepts its own refinement tolerance (then scales onto the circle)
         self._accept_tol = max(self._feas_tol, cs.accept_tol)
         # the base class's half-plane violation, called on the kernel directly
+        self._identity_finalize = type(cs).finalize is ConstraintSet.finalize
         self._violation = (self._halfplane_violation
                            if type(cs).violation is ConstraintSet.violation else cs.violation)
 
@@ -225,7 +226,10 @@ class Allocator:
         The steps of :meth:`solve_reference` (same arithmetic, same results), with the QP
         build fused into two compiled calls around the constraint set's ``prepare``."""
         t0 = time.perf_counter()
-        mu = self._sanitise_mu(mu)
+        mu = float(mu)
+        if not math.isfinite(mu):
+            mu = self._mu_nominal
+        mu = min(max(mu, 0.05), 2.0)
         vx = float(inputs.vx_mps) if inputs is not None else 0.0
         d_in = _as_f64(demand, 3)
         steer_in = _as_f64(steer_rad, 4)
@@ -274,6 +278,13 @@ class Allocator:
         violation = self._violation
         if status == SOLVED and finite and violation(u) <= accept:
             fallback = "none"
+            if self._identity_finalize:
+                # u is already finite: the finiteness check below would only repeat it
+                f = u * scale
+                polys = cs.scaled_polygons(scale)
+                t2 = time.perf_counter()
+                return AllocationResult(f, status, total_iter, fallback, polys,
+                                        (t1 - t0) * 1e6, (t2 - t1) * 1e6, self.M @ f, solves)
             u = cs.finalize(u)
         elif cs.iterative and status == SOLVED and finite:
             fallback = "projected"
