@@ -271,7 +271,7 @@ class Allocator:
                 status, it = qp.solve(P, c, G, h)
                 total_iter += it
                 solves += 1
-        u = qp.x.copy()
+        u = qp.x  # read only: every result array below is a new one
 
         finite = all_finite(u.tolist())
         accept = self._accept_tol
