@@ -247,50 +247,70 @@ def scale_vertices(vertices: np.ndarray, scale: np.ndarray) -> np.ndarray:
     return out
 
 
+# Rows of the allocator's packed per-cycle arrays (one argument each for the compiled cycle)
+V8_SCALE, V8_SCALE_PREV, V8_SCALE_PREV2, V8_FP, V8_FP_PREV, V8_ANCHOR, V8_U_PREV, V8_TAU, V8_C = \
+    range(9)
+V4_STEER, V4_FZ, V4_RELAX_X, V4_RELAX_Y = range(4)
+V3_D, V3_DS, V3_DINV = range(3)
+# entries of the allocator's constants array
+(K_FZ_MIN, K_A, K_B, K_TRACK, K_TAU_DRIVE, K_TAU_BRAKE, K_TAU_STEER, K_BRAKE_FROM_N, K_RHO,
+ K_RATE_GAIN, K_NULL_W, K_MOVE_W, K_MOVE_U0, K_MOVE_K, K_MOVE_X) = range(15)
+N_CONSTS = 15
+
+
 @njit(cache=True)
 def cycle_qp_objective(
     shift: bool, d_in: np.ndarray, steer_in: np.ndarray, fz_in: np.ndarray,
-    fp_in: np.ndarray, mu: float, vx: float, fz_min: float,
-    a: float, b: float, track: float, dinv: np.ndarray, relax_x: np.ndarray,
-    relax_y: np.ndarray, tau_drive: float, tau_brake: float, tau_steer: float,
-    brake_from_n: float, q: np.ndarray, rho: float, kd_over_fs: float, null_w: float,
-    scale_prev2: np.ndarray, scale_prev: np.ndarray, fp_prev: np.ndarray,
-    d: np.ndarray, steer: np.ndarray, fz: np.ndarray, fp: np.ndarray,
-    M: np.ndarray, ms: np.ndarray, ds: np.ndarray, scale: np.ndarray, u_prev: np.ndarray,
-    tau: np.ndarray, P: np.ndarray, c: np.ndarray,
+    fp_in: np.ndarray, mu: float, vx: float, k: np.ndarray, q: np.ndarray, v8: np.ndarray,
+    v4: np.ndarray, v3: np.ndarray, M: np.ndarray, ms: np.ndarray, P: np.ndarray,
 ) -> None:
     """The cycle's objective in one call: (if ``shift``) the previous scale and force history
-    moved back one cycle, then :func:`sanitise_and_build_qp` and :func:`add_null_term`."""
+    moved back one cycle, then :func:`sanitise_and_build_qp` and :func:`add_null_term`.
+
+    k: the constants (``K_*``); v8 (9, 8), v4 (4, 4), v3 (3, 3): the per-cycle vectors as
+    rows (``V8_*``, ``V4_*``, ``V3_*``), packed so that the call has few arguments."""
+    scale = v8[V8_SCALE]
+    scale_prev = v8[V8_SCALE_PREV]
+    scale_prev2 = v8[V8_SCALE_PREV2]
+    fp = v8[V8_FP]
+    fp_prev = v8[V8_FP_PREV]
     if shift:
         for j in range(8):
             scale_prev2[j] = scale_prev[j]
             scale_prev[j] = scale[j]
             fp_prev[j] = fp[j]
-    sanitise_and_build_qp(d_in, steer_in, fz_in, fp_in, mu, vx, fz_min, a, b, track, dinv,
-                          relax_x, relax_y, tau_drive, tau_brake, tau_steer, brake_from_n,
-                          q, rho, kd_over_fs, d, steer, fz, fp, M, ms, ds, scale, u_prev,
-                          tau, P, c)
-    add_null_term(ms, null_w, P)
+    sanitise_and_build_qp(d_in, steer_in, fz_in, fp_in, mu, vx, k[K_FZ_MIN], k[K_A], k[K_B],
+                          k[K_TRACK], v3[V3_DINV], v4[V4_RELAX_X], v4[V4_RELAX_Y],
+                          k[K_TAU_DRIVE], k[K_TAU_BRAKE], k[K_TAU_STEER], k[K_BRAKE_FROM_N],
+                          q, k[K_RHO], k[K_RATE_GAIN], v3[V3_D], v4[V4_STEER], v4[V4_FZ], fp,
+                          M, ms, v3[V3_DS], scale, v8[V8_U_PREV], v8[V8_TAU], P, v8[V8_C])
+    add_null_term(ms, k[K_NULL_W], P)
 
 
 @njit(cache=True)
 def cycle_qp_constraints(
-    normals: np.ndarray, offsets: np.ndarray, fp: np.ndarray, fp_prev: np.ndarray,
-    scale_prev2: np.ndarray, scale_prev: np.ndarray, scale: np.ndarray, move_w: float,
-    move_u0: float, move_k: float, move_x: float, anchor: np.ndarray, G: np.ndarray,
-    h: np.ndarray, P: np.ndarray, c: np.ndarray, try_interior: bool, L: np.ndarray,
-    x: np.ndarray,
+    normals: np.ndarray, offsets: np.ndarray, k: np.ndarray, v8: np.ndarray, G: np.ndarray,
+    h: np.ndarray, P: np.ndarray, try_interior: bool, L: np.ndarray, x: np.ndarray,
 ) -> bool:
     """The rest of the cycle's QP once the constraint set is prepared, in one call.
 
-    :func:`assemble_rows`; the move term's anchor (``fp``, or with ``move_x > 0`` the
-    extrapolated utilisation fp + x (fp - fp_prev scale_prev / scale_prev2), the allocator's
-    numpy arithmetic op by op) and :func:`add_move_term`; then, if ``try_interior``,
-    :func:`._interior_kernel.interior_optimum` into x. Returns whether x is that optimum."""
+    :func:`assemble_rows`; the move term's anchor (fp, or with move_x > 0 the extrapolated
+    utilisation fp + x (fp - fp_prev scale_prev / scale_prev2), the reference path's numpy
+    arithmetic op by op) and :func:`add_move_term`; then, if ``try_interior``,
+    :func:`._interior_kernel.interior_optimum` into x. Returns whether x is that optimum.
+    k, v8: as in :func:`cycle_qp_objective`."""
     assemble_rows(normals, offsets, G, h)
+    move_w = k[K_MOVE_W]
+    move_x = k[K_MOVE_X]
+    c = v8[V8_C]
     if move_w > 0.0:
+        fp = v8[V8_FP]
+        scale_prev = v8[V8_SCALE_PREV]
+        scale_prev2 = v8[V8_SCALE_PREV2]
         a = fp
         if move_x > 0.0 and scale_prev2[0] > 0.0:
+            fp_prev = v8[V8_FP_PREV]
+            anchor = v8[V8_ANCHOR]
             for j in range(8):
                 t = fp_prev[j] * scale_prev[j]
                 t = t / scale_prev2[j]
@@ -298,7 +318,8 @@ def cycle_qp_constraints(
                 t = t * move_x
                 anchor[j] = t + fp[j]
             a = anchor
-        add_move_term(a, scale_prev, scale, normals, offsets, move_w, move_u0, move_k, P, c)
+        add_move_term(a, scale_prev, v8[V8_SCALE], normals, offsets, move_w, k[K_MOVE_U0],
+                      k[K_MOVE_K], P, c)
     if not try_interior:
         return False
-    return interior_optimum(P, c, G, h, L, x)
+    return interior_optimum(P, v8[V8_C], G, h, L, x)

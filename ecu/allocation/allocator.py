@@ -27,6 +27,7 @@ from ecu.calibration import Calibration
 from ecu.numeric import all_finite
 
 from ._qp_kernel import (
+    N_CONSTS,
     add_move_term,
     add_null_term,
     assemble_rows,
@@ -192,6 +193,22 @@ class Allocator:
         self._steer = np.zeros(4)
         self._fz = np.zeros(4)
         self._fp = np.zeros(8)
+        # the per-cycle vectors as rows of packed arrays and the constants as one array: few
+        # arguments for the compiled calls of ``solve`` (rows in the kernels' V*_ order)
+        self._v8 = np.array([self._scale, self._scale_prev, self._scale_prev2, self._fp,
+                             self._fp_prev, self._anchor, self._u_prev, self._tau, self._c])
+        (self._scale, self._scale_prev, self._scale_prev2, self._fp, self._fp_prev,
+         self._anchor, self._u_prev, self._tau, self._c) = self._v8
+        self._v4 = np.array([self._steer, self._fz, self._relax_x, self._relax_y])
+        self._steer, self._fz, self._relax_x, self._relax_y = self._v4
+        self._v3 = np.array([self._d, self._ds, self._dinv])
+        self._d, self._ds, self._dinv = self._v3
+        obj = self.objective
+        self._consts = np.array([
+            self._fz_min, self._a, self._b, self._track, *self._taus, self._brake_from_n,
+            obj.rho, obj.rate_gain, self._null_w, self._move_w, self._move_u0, self._move_k,
+            self._move_x])
+        assert self._consts.shape == (N_CONSTS,)
         cs = self.constraint
         # the circle accepts its own refinement tolerance (then scales onto the circle)
         self._accept_tol = max(self._feas_tol, cs.accept_tol)
@@ -240,27 +257,21 @@ class Allocator:
             steer_in = _finite4(steer_rad, 0.0)
             fz_in = _finite4(fz_hat, self._fz_min)
             fp_in = np.array(f_prev, dtype=float).reshape(8)
-        obj = self.objective
-        scale = self._scale
-        fp = self._fp
+        v8 = self._v8
         P = self._P
-        c = self._c
         G = self._G
         h = self._h
-        cycle_qp_objective(
-            self._solved_once, d_in, steer_in, fz_in, fp_in, mu, vx, self._fz_min, self._a,
-            self._b, self._track, self._dinv, self._relax_x, self._relax_y, *self._taus,
-            self._brake_from_n, obj.q, obj.rho, obj.rate_gain, self._null_w,
-            self._scale_prev2, self._scale_prev, self._fp_prev, self._d, self._steer,
-            self._fz, fp, self.M, self._ms, self._ds, scale, self._u_prev, self._tau, P, c)
+        cycle_qp_objective(self._solved_once, d_in, steer_in, fz_in, fp_in, mu, vx,
+                           self._consts, self.objective.q, v8, self._v4, self._v3, self.M,
+                           self._ms, P)
         self._solved_once = True
         cs = self.constraint
         cs.prepare(self._fz, mu, inputs)
         qp = self.qp
-        interior = cycle_qp_constraints(
-            cs.normals, cs.offsets, fp, self._fp_prev, self._scale_prev2, self._scale_prev,
-            scale, self._move_w, self._move_u0, self._move_k, self._move_x, self._anchor,
-            G, h, P, c, qp.exact_interior, qp.chol, qp.x)
+        interior = cycle_qp_constraints(cs.normals, cs.offsets, self._consts, v8, G, h, P,
+                                        qp.exact_interior, qp.chol, qp.x)
+        scale = self._scale
+        c = self._c
         t1 = time.perf_counter()
 
         status, total_iter = qp.interior_solved() if interior else qp.solve_piqp(P, c, G, h)
