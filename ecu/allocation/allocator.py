@@ -26,7 +26,16 @@ import numpy as np
 from ecu.calibration import Calibration
 from ecu.numeric import all_finite
 
-from ._qp_kernel import add_move_term, add_null_term, assemble_rows, sanitise_and_build_qp
+from ._qp_kernel import (
+    N_CONSTS,
+    add_move_term,
+    add_null_term,
+    assemble_rows,
+    cycle_qp_constraints,
+    cycle_qp_objective,
+    halfplane_violation,
+    sanitise_and_build_qp,
+)
 from .afv import AfvConstraint
 from .constraints import (
     BoxConstraint,
@@ -39,7 +48,7 @@ from .objectives import DynamicsObjective, Objective
 from .solver import SOLVED, PiqpSolver
 
 
-@dataclass
+@dataclass(slots=True)
 class AllocationResult:
     """One cycle's allocation, in newtons (wheel frames), with solver diagnostics.
 
@@ -184,6 +193,29 @@ class Allocator:
         self._steer = np.zeros(4)
         self._fz = np.zeros(4)
         self._fp = np.zeros(8)
+        # the per-cycle vectors as rows of packed arrays and the constants as one array: few
+        # arguments for the compiled calls of ``solve`` (rows in the kernels' V*_ order)
+        self._v8 = np.array([self._scale, self._scale_prev, self._scale_prev2, self._fp,
+                             self._fp_prev, self._anchor, self._u_prev, self._tau, self._c])
+        (self._scale, self._scale_prev, self._scale_prev2, self._fp, self._fp_prev,
+         self._anchor, self._u_prev, self._tau, self._c) = self._v8
+        self._v4 = np.array([self._steer, self._fz, self._relax_x, self._relax_y])
+        self._steer, self._fz, self._relax_x, self._relax_y = self._v4
+        self._v3 = np.array([self._d, self._ds, self._dinv])
+        self._d, self._ds, self._dinv = self._v3
+        obj = self.objective
+        self._consts = np.array([
+            self._fz_min, self._a, self._b, self._track, *self._taus, self._brake_from_n,
+            obj.rho, obj.rate_gain, self._null_w, self._move_w, self._move_u0, self._move_k,
+            self._move_x])
+        assert self._consts.shape == (N_CONSTS,)
+        cs = self.constraint
+        # the circle accepts its own refinement tolerance (then scales onto the circle)
+        self._accept_tol = max(self._feas_tol, cs.accept_tol)
+        # the base class's half-plane violation, called on the kernel directly
+        self._identity_finalize = type(cs).finalize is ConstraintSet.finalize
+        self._violation = (self._halfplane_violation
+                           if type(cs).violation is ConstraintSet.violation else cs.violation)
 
     # -- helpers --------------------------------------------------------------------------
     def _assemble_constraints(self) -> None:
@@ -206,7 +238,104 @@ class Allocator:
         f_prev: np.ndarray,
         inputs: ConstraintInputs | None = None,
     ) -> AllocationResult:
-        """Allocate demand [sum Fx N, sum Fy N, sum Mz Nm] to eight wheel-frame tire forces."""
+        """Allocate demand [sum Fx N, sum Fy N, sum Mz Nm] to eight wheel-frame tire forces.
+
+        The steps of :meth:`solve_reference` (same arithmetic, same results), with the QP
+        build fused into two compiled calls around the constraint set's ``prepare``."""
+        t0 = time.perf_counter()
+        mu = float(mu)
+        if not math.isfinite(mu):
+            mu = self._mu_nominal
+        mu = min(max(mu, 0.05), 2.0)
+        vx = float(inputs.vx_mps) if inputs is not None else 0.0
+        d_in = _as_f64(demand, 3)
+        steer_in = _as_f64(steer_rad, 4)
+        fz_in = _as_f64(fz_hat, 4)
+        fp_in = _as_f64(f_prev, 8)
+        if d_in is None or steer_in is None or fz_in is None or fp_in is None:
+            d_in = np.array(demand, dtype=float).reshape(3)
+            steer_in = _finite4(steer_rad, 0.0)
+            fz_in = _finite4(fz_hat, self._fz_min)
+            fp_in = np.array(f_prev, dtype=float).reshape(8)
+        v8 = self._v8
+        P = self._P
+        G = self._G
+        h = self._h
+        cycle_qp_objective(self._solved_once, d_in, steer_in, fz_in, fp_in, mu, vx,
+                           self._consts, self.objective.q, v8, self._v4, self._v3, self.M,
+                           self._ms, P)
+        self._solved_once = True
+        cs = self.constraint
+        cs.prepare(self._fz, mu, inputs)
+        qp = self.qp
+        interior = cycle_qp_constraints(cs.normals, cs.offsets, self._consts, v8, G, h, P,
+                                        qp.exact_interior, qp.chol, qp.x)
+        scale = self._scale
+        c = self._c
+        t1 = time.perf_counter()
+
+        status, total_iter = qp.interior_solved() if interior else qp.solve_piqp(P, c, G, h)
+        solves = 1
+        if cs.iterative:
+            while status == SOLVED and cs.refine(qp.x):
+                self._assemble_constraints()
+                status, it = qp.solve(P, c, G, h)
+                total_iter += it
+                solves += 1
+        u = qp.x  # read only: every result array below is a new one
+
+        finite = all_finite(u.tolist())
+        accept = self._accept_tol
+        violation = self._violation
+        if status == SOLVED and finite and violation(u) <= accept:
+            fallback = "none"
+            if self._identity_finalize:
+                # u is already finite: the finiteness check below would only repeat it
+                f = u * scale
+                polys = cs.scaled_polygons(scale)
+                t2 = time.perf_counter()
+                return AllocationResult(f, status, total_iter, fallback, polys,
+                                        (t1 - t0) * 1e6, (t2 - t1) * 1e6, self.M @ f, solves)
+            u = cs.finalize(u)
+        elif cs.iterative and status == SOLVED and finite:
+            fallback = "projected"
+            u = cs.project(u)
+        elif finite and violation(u) <= accept:
+            fallback = "iterate"
+            u = cs.finalize(u)
+        elif finite:
+            fallback = "projected"
+            u = cs.project(u)
+        else:
+            fallback = "previous"
+            u = cs.project(self._u_prev)
+        if not all_finite(u.tolist()):
+            u = cs.project(np.zeros(8))
+            if not all_finite(u.tolist()):
+                u = np.zeros(8)
+        f = u * scale
+        polys = cs.scaled_polygons(scale)
+        t2 = time.perf_counter()
+        return AllocationResult(f, status, total_iter, fallback, polys, (t1 - t0) * 1e6,
+                                (t2 - t1) * 1e6, self.M @ f, solves)
+
+    def _halfplane_violation(self, u: np.ndarray) -> float:
+        """``ConstraintSet.violation`` of the allocator's own contiguous (8,) iterate."""
+        cs = self.constraint
+        return float(halfplane_violation(cs.normals, cs.offsets, u))
+
+    def solve_reference(
+        self,
+        demand: np.ndarray,
+        steer_rad: np.ndarray,
+        fz_hat: np.ndarray,
+        mu: float,
+        f_prev: np.ndarray,
+        inputs: ConstraintInputs | None = None,
+    ) -> AllocationResult:
+        """``solve`` as the readable sequence of steps (one call per step): its oracle.
+
+        Each instance should use one of the two (they keep the same per-cycle history)."""
         t0 = time.perf_counter()
         mu = self._sanitise_mu(mu)
         vx = float(inputs.vx_mps) if inputs is not None else 0.0
