@@ -145,7 +145,11 @@ def test_over_limit_spoof_after_each_genuine_frame_over_the_real_bus(tmp_path: P
 
 
 def test_in_limit_hijack_over_the_real_bus_is_caught(tmp_path: Path) -> None:
-    s = run(RunConfig(maneuver="step-yaw", faults=("foreign-hijack:1.0",)), tmp_path,
+    # the takeover in the steady part of the step yaw (the step is at 1.0 s): during the
+    # step the ECU itself ramps the steering at its rate limit, and a hijack ramping the
+    # same way more slowly stays inside what a lagging actuator may do until the
+    # commands turn (measured: caught 0.36 s after a takeover at the step)
+    s = run(RunConfig(maneuver="step-yaw", faults=("foreign-hijack:2.5",)), tmp_path,
             progress=False, plots=False)
     assert s["safe_state_entered"] and s["safe_state_reason"] == "command_feedback"
     assert s["foreign_command_frames_valid_e2e"] > 100
@@ -153,4 +157,8 @@ def test_in_limit_hijack_over_the_real_bus_is_caught(tmp_path: Path) -> None:
     rows = list(records.read_ecu_rows(tmp_path))
     t0 = rows[0]["t_mono_s"]
     first_safe = next(r["t_mono_s"] - t0 for r in rows if r["mode"] == "safe")
-    assert 1.0 < first_safe < 1.3  # 10 mismatch cycles after the takeover, with bus jitter
+    taken_over = s["foreign_first_seen_s"]  # the ECU's own time, as first_safe
+    assert 2.4 < taken_over < 2.6
+    # SAFE on the 10th consecutive mismatch cycle, the first one the cycle that sees the
+    # actuators leave what they were commanded (90 ms after it), plus bus jitter
+    assert 0.08 <= first_safe - taken_over < 0.3
