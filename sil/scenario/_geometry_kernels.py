@@ -81,10 +81,8 @@ def follow_along(px: np.ndarray, py: np.ndarray, ps: np.ndarray, x: np.ndarray,
         if not math.isfinite(s_out[i]):
             continue
         if math.isfinite(prev) and abs(s_out[i] - prev) > jump_m:
-            lo = np.searchsorted(ps, prev - window_m)
-            hi = np.searchsorted(ps, prev + window_m)
-            lo = max(lo - 1, 0)
-            hi = min(hi + 1, ps.size - 1)
+            lo = max(int(np.searchsorted(ps, prev - window_m)) - 1, 0)
+            hi = min(int(np.searchsorted(ps, prev + window_m)) + 1, ps.size - 1)
             if hi > lo:
                 best = np.inf
                 bk = -1
