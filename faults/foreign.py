@@ -219,6 +219,10 @@ def run_foreign(
     Runs in the calling thread: start it with ``threading.Thread(target=run_foreign, ...)``
     or in its own process. Never raises on bus errors (counted as "send_error").
     """
+    # the spoofs are built with cantools: its DBC is parsed before the clock starts, not in
+    # the node's first answers (which would then come late, in a burst, out of sequence,
+    # and a hijack would never take over the counter sequence)
+    codec.database()
     t0 = clock()
     node = ForeignNode(attacks, seed=seed, t0_s=t0)
     errors = 0

@@ -376,8 +376,8 @@ class SensorModel:
         self._ref_time = np.full(4, math.nan)
 
     # ---- one publication ----
-    def measure(self, t_s: float, truth: Sensors) -> Sensors:
-        """The measured frame at time ``t_s`` for the true values ``truth``."""
+    def _time_step(self, t_s: float) -> float:
+        """The time since the last publication, with the bias-drift factors for it."""
         dt = 0.0 if self._t_last is None else round(t_s - self._t_last, 12)
         if dt < 0.0:
             raise ValueError(f"sensor time went backwards: {t_s} after {self._t_last}")
@@ -385,6 +385,11 @@ class SensorModel:
             self._phi = np.exp(-dt / self._tau)
             self._q = self._drift_sigma * np.sqrt(1.0 - self._phi * self._phi)
             self._dt_cached = dt
+        return dt
+
+    def measure(self, t_s: float, truth: Sensors) -> Sensors:
+        """The measured frame at time ``t_s`` for the true values ``truth``."""
+        dt = self._time_step(t_s)
         n = self._normals()
         t = truth
         y_true = np.empty(_N)  # the truth in the channel order of _SCALARS, _ARRAYS
@@ -411,13 +416,7 @@ class SensorModel:
     def measure_vector(self, t_s: float, truth: np.ndarray, out: np.ndarray) -> None:
         """``measure`` on flat vectors (``dbc.types`` channel order): the measured frame of
         the true values ``truth`` into ``out`` (the same values and draws; tested equal)."""
-        dt = 0.0 if self._t_last is None else round(t_s - self._t_last, 12)
-        if dt < 0.0:
-            raise ValueError(f"sensor time went backwards: {t_s} after {self._t_last}")
-        if dt != self._dt_cached:
-            self._phi = np.exp(-dt / self._tau)
-            self._q = self._drift_sigma * np.sqrt(1.0 - self._phi * self._phi)
-            self._dt_cached = dt
+        dt = self._time_step(t_s)
         n = self._normals()
         perm = _MODEL_CHANNELS
         y = _analogue(truth[perm], n, self._bias, self._drift, self._phi, self._q, self._white,

@@ -223,9 +223,6 @@ def run_processes(
             t_start = time.monotonic()
             end = t_start + duration_s + 0.3
             if plan.foreign:
-                # the spoofs are built with cantools: its DBC is parsed here, not in the
-                # node's first answers (which would come late, in a burst, out of sequence)
-                dbc.database()
                 foreign_bus = can.Bus(**transport.can_bus_kwargs())
                 foreign_thread = threading.Thread(
                     target=lambda: foreign_sent.update(run_foreign(
