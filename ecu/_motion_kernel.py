@@ -66,7 +66,8 @@ def project_path(
 ) -> None:
     """``PathTracker.project`` after the search window is known: the best segment in
     [lo, hi), the arc length and lateral error there, then heading, curvature (and its
-    slope) and speed (and its slope) from the reference table. state (2,) int64 holds the
+    rate, interpolated from its own column) and speed (and its slope) from the reference
+    table. state (2,) int64 holds the
     segment and the table's cached index; out (7,) receives the PathPoint fields in order
     (s, e_y, heading, curvature, dcurvature_ds, speed, dspeed_ds). seg_len holds
     ``math.hypot`` of each segment (Python's, computed once)."""
@@ -91,7 +92,9 @@ def project_path(
             out[2] = v
         elif k == 1:
             out[3] = v
-            out[4] = slope
+            # the curvature rate from its own column (ecu.motion.curvature_rate)
+            r0 = cols[3, j]
+            out[4] = r0 + wj * (cols[3, j + 1] - r0) if inside else 0.0
         else:
             out[5] = v
             out[6] = slope

@@ -102,9 +102,11 @@ class PathPoint:
 
 
 def smoothed_curvature(
-    s_m: np.ndarray, curvature_1pm: np.ndarray, speed_mps: np.ndarray, window_s: float
+    s_m: np.ndarray, curvature_1pm: np.ndarray, speed_mps: np.ndarray, window_s: float,
+    passes: int = 1,
 ) -> np.ndarray:
-    """Centred moving average of the curvature over the arc length driven in ``window_s``.
+    """Centred moving average of the curvature over the arc length driven in ``window_s``,
+    applied ``passes`` times.
 
     kappa_s(s) = (1/W) int_{s-W/2}^{s+W/2} kappa ds', W = v_ref(s) window_s, the window cut
     at the path's ends (the reference is held outside). A path made of clothoids has a
@@ -113,11 +115,18 @@ def smoothed_curvature(
     the DLC at 80 km/h), which the wheel torques can only follow as a jump. The average
     turns each step of dkappa/ds into a ramp over ``window_s`` (kappa becomes C1) without
     lag, as the window is centred; the path itself (position, heading) is unchanged.
+    Each further pass raises the curvature's smoothness by one order (two passes: a
+    triangular kernel, C2 curvature, so the curvature rate has no kinks either); the
+    kernel's variance is ``passes`` times one window's, W^2 / 12.
     """
     s = np.asarray(s_m, dtype=float)
     k = np.asarray(curvature_1pm, dtype=float)
     if window_s <= 0.0 or s.size < 3:
         return k.copy()
+    if passes < 1:
+        raise ValueError("passes must be at least 1")
+    for _ in range(passes - 1):
+        k = smoothed_curvature(s, k, speed_mps, window_s)
     # cumulative integral of the piecewise-linear curvature (exact at the nodes)
     cum = np.concatenate(([0.0], np.cumsum(0.5 * (k[1:] + k[:-1]) * np.diff(s))))
     half = 0.5 * np.maximum(np.asarray(speed_mps, dtype=float), 0.0) * window_s
@@ -130,13 +139,31 @@ def smoothed_curvature(
     return out
 
 
+def curvature_rate(s_m: np.ndarray, curvature_1pm: np.ndarray) -> np.ndarray:
+    """dkappa/ds at the samples (second-order differences, one-sided at the ends).
+
+    The tracker interpolates this column linearly instead of taking the slope of the
+    linearly interpolated curvature: that slope is constant over each sample interval
+    (0.1 m) and steps at every sample, and read every 0.22 m (80 km/h, 10 ms) it is a
+    sawtooth in the reading's position inside the interval, a step of the yaw-moment
+    feed-forward I_z v^2 dkappa/ds about once per metre. Interpolated, the rate is
+    continuous in s, and exact wherever the curvature is a quadratic.
+    """
+    s = np.asarray(s_m, dtype=float)
+    k = np.asarray(curvature_1pm, dtype=float)
+    if s.size < 3:
+        return np.full_like(k, (k[-1] - k[0]) / (s[-1] - s[0]) if s.size == 2 else 0.0)
+    return np.gradient(k, s, edge_order=2)
+
+
 class PathTracker:
     """Projects (x, y) on a PathReference polyline, searching locally from the last s."""
 
     WINDOW_BACK = 3
     WINDOW_AHEAD = 12
 
-    def __init__(self, ref: PathReference, smoothing_s: float = 0.0) -> None:
+    def __init__(self, ref: PathReference, smoothing_s: float = 0.0,
+                 smoothing_passes: int = 1) -> None:
         self.ref = ref
         self.x = [float(v) for v in ref.x_m]
         self.y = [float(v) for v in ref.y_m]
@@ -148,8 +175,11 @@ class PathTracker:
         self._x0, self._y0 = np.asarray(self.x[:-1]), np.asarray(self.y[:-1])
         self._dx_a, self._dy_a, self._ll_a = (np.asarray(v) for v in (self._dx, self._dy, self._ll))
         heading = np.unwrap(np.asarray(ref.heading_rad, dtype=float))
-        kappa = smoothed_curvature(ref.s_m, ref.curvature_1pm, ref.speed_mps, smoothing_s)
-        self.table = _Table(ref.s_m, [heading, kappa, ref.speed_mps])
+        kappa = smoothed_curvature(ref.s_m, ref.curvature_1pm, ref.speed_mps, smoothing_s,
+                                   smoothing_passes)
+        # columns: heading, curvature, speed, curvature rate (see curvature_rate)
+        self.table = _Table(ref.s_m, [heading, kappa, ref.speed_mps,
+                                      curvature_rate(ref.s_m, kappa)])
         # the same data as float64 arrays for the compiled projection (project_path)
         self._x_all, self._y_all, self._s_all = (np.array(v, dtype=float)
                                                  for v in (self.x, self.y, self.s))
@@ -234,7 +264,8 @@ class PathTracker:
         t = self.table
         j, wj, inside = t.locate(s_here)
         heading, _ = t.value_slope(0, j, wj, inside)
-        kappa, dkappa = t.value_slope(1, j, wj, inside)
+        kappa, _ = t.value_slope(1, j, wj, inside)
+        dkappa = t.value_slope(3, j, wj, inside)[0] if inside else 0.0
         speed, dspeed = t.value_slope(2, j, wj, inside)
         return PathPoint(s_here, e_y, heading, kappa, dkappa, speed, dspeed)
 
@@ -295,7 +326,8 @@ class MotionController:
 
     def _path(self, ref: PathReference) -> PathTracker:
         if self._tracked is not ref:
-            self._tracker = PathTracker(ref, self.cal.reference_smoothing_s)
+            self._tracker = PathTracker(ref, self.cal.reference_smoothing_s,
+                                        self.cal.reference_smoothing_passes)
             self._tracked = ref
         assert self._tracker is not None
         return self._tracker

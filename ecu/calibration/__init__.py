@@ -156,6 +156,8 @@ class Calibration:
     load_filter_s: float = 0.0
     # s, centred moving-average window of a path reference's curvature (ecu.motion)
     reference_smoothing_s: float = 0.0
+    # passes of that average (2: a triangular kernel, C2 curvature; ecu.motion)
+    reference_smoothing_passes: int = 1
     # torque actuator split (mirrors the plant, docs/plant.md): the motor brakes down to
     # -regen = -regen_limit * min(1, |omega r| / regen_fade), the friction brake (tau_brake)
     # takes the rest; the compensation of eq. (24) uses each part's time constant
@@ -287,6 +289,7 @@ _POSITIVE = {
     "alloc_qp_eps_abs", "alloc_qp_eps_rel",
     "alloc_circle_initial_cuts", "alloc_circle_max_cuts", "alloc_afv_kappa_max",
     "alloc_afv_v_min_mps", "regen_fade_mps", "compensation_steer_taps", "compensation_torque_taps",
+    "reference_smoothing_passes",
 }
 
 
