@@ -1,15 +1,21 @@
-"""Compiled (numba) eq. (24) step of ``ecu.actuation.Actuation`` (cached on disk).
+"""Compiled (numba) lower layer of ``ecu.actuation.Actuation`` (cached on disk).
 
-The same arithmetic, in the same order, as the readable methods of ``Actuation``
-(``commands_reference``, ``commit_reference`` and the helpers they call), on the
-actuator model's state held in small float64 arrays; the test suite checks them equal.
+The same arithmetic, in the same order, as the readable methods of
+``ActuationReference`` (``step``, ``commands``, ``commit`` and the helpers they call), on
+the actuator model's state held in small float64 arrays; the test suite checks them equal
+bit for bit. One call per period does the whole stage (``actuation_step``: eq. (4)
+torques, the capped inverse tire, eq. (35) targets with the eq. (37) feed-forward, the
+slip limiter and eq. (24) with its observer, splits, averages, clips and reversal rule),
+one more the actuator model's step at the limited commands (``actuation_commit``).
 
-params (14,): [observer_gain, act_rate_torque, act_rate_steer, lim_rate_torque,
-lim_rate_steer, gain_steer, gain_drive, gain_brake, wheel_radius_m, regen_fade_mps,
-regen_limit_nm, lag_drive, lag_brake, lag_steer].
-state: est (2, 4) torque and steering estimates, regen (4,) motor braking capacity,
-flags (3,) int64 [estimates initialised, steering targets held, torque targets held],
-hist_s / hist_t (taps, 4) the held steering / torque targets.
+cfg (float64): the indices ``P_*`` below; its first 14 entries are [observer_gain,
+act_rate_torque, act_rate_steer, lim_rate_torque, lim_rate_steer, gain_steer, gain_drive,
+gain_brake, wheel_radius_m, regen_fade_mps, regen_limit_nm, lag_drive, lag_brake,
+lag_steer] (what ``_policy`` / ``_predict`` / ``_horizon_cost`` read).
+icfg (int64): the switches ``I_*``.
+state (12, 4): the rows ``S_*``; flags (int64): the counters and set-flags ``F_*``;
+hist_s / hist_t (taps, 4) the held steering / torque targets; aims_t / aims_s
+(horizon + 1, 4) the targets eq. (24) aimed at, oldest first.
 """
 
 from __future__ import annotations
@@ -21,10 +27,151 @@ from numba import njit
 
 from .tire import _slip_kernel
 
+# cfg: float parameters
+P_OBSERVER_GAIN = 0
+P_ACT_RATE_TORQUE = 1
+P_ACT_RATE_STEER = 2
+P_LIM_RATE_TORQUE = 3
+P_LIM_RATE_STEER = 4
+P_GAIN_STEER = 5
+P_GAIN_DRIVE = 6
+P_GAIN_BRAKE = 7
+P_RADIUS = 8
+P_REGEN_FADE = 9
+P_REGEN_LIMIT = 10
+P_LAG_DRIVE = 11
+P_LAG_BRAKE = 12
+P_LAG_STEER = 13
+P_CS_PER_FZ = 14
+P_CA_PER_FZ = 15
+P_UTIL_MAX = 16
+P_IW_OVER_R = 17
+P_KAPPA_DRIVE_MAX = 18
+P_KAPPA_BRAKE_MIN = 19
+P_SLIP_GAIN = 20
+P_SPLIT_STEER = 21
+P_SPLIT_TORQUE = 22
+P_V_MIN = 23
+P_X = 24  # 4 entries: wheel x positions, m
+P_Y = 28  # 4 entries: wheel y positions, m
+P_BUMP = 32  # 4 entries: bump steer, rad/m
+N_PARAMS = 36
+
+# icfg: switches
+I_FF = 0  # bump-steer feed-forward (steering "ff")
+I_COMPENSATE = 1  # eq. (24) on
+I_SPLIT_STEER = 2  # two-degree-of-freedom steering target
+I_AVERAGE_STEER = 3  # two-tap (or more) steering target mean
+I_SPLIT_TORQUE = 4
+I_AVERAGE_TORQUE = 5
+I_REVERSAL_TORQUE = 6  # horizon in periods, 0: off
+I_REVERSAL_STEER = 7
+N_SWITCHES = 8
+
+# state rows
+S_EST_T = 0  # observer: torque actuator estimate
+S_EST_S = 1  # observer: steering actuator estimate
+S_REGEN = 2  # motor braking capacity R of the last commands, Nm
+S_CMD_T = 3  # last committed torque command
+S_CMD_S = 4  # last committed steering command
+S_STEP_T = 5  # last committed torque step
+S_STEP_S = 6  # last committed steering step
+S_WHEEL_VX = 7  # wheel-centre speed along the wheel (slip limiter), m/s
+S_SPLIT_S = 8  # 2 rows: steering split [r_s, q]
+S_SPLIT_T = 10  # 2 rows: torque split [r_s, q]
+N_STATE_ROWS = 12
+
+# flags
+F_EST = 0  # estimates set
+F_HIST_S = 1  # held steering targets
+F_HIST_T = 2  # held torque targets
+F_SPLIT_S = 3  # steering split started
+F_SPLIT_T = 4  # torque split started
+F_AIMS_T = 5  # held torque aims
+F_AIMS_S = 6  # held steering aims
+F_CMD = 7  # a command committed
+F_WHEEL_VX = 8  # wheel-centre speeds set
+N_FLAGS = 9
+
+# status bits of actuation_step
+STATUS_ALPHA_ZEROED = 1  # a non-finite slip angle was replaced by 0
+STATUS_NONFINITE_COMMAND = 2  # a command came out non-finite
+
+_DBL_MIN = 2.2250738585072014e-308
+
 
 @njit(cache=True)
 def _clip(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
+
+
+@njit(cache=True)
+def _dl_mul(x: float, y: float) -> tuple[float, float]:
+    """Dekker's exact product (Veltkamp split): hi + lo == x y exactly."""
+    t = x * 134217729.0
+    xh = t - (t - x)
+    xl = x - xh
+    t = y * 134217729.0
+    yh = t - (t - y)
+    yl = y - yh
+    p = xh * yh
+    q = xh * yl + xl * yh
+    z = p + q
+    return z, p - z + q + xl * yl
+
+
+@njit(cache=True)
+def py_hypot(x: float, y: float) -> float:
+    """CPython's ``math.hypot(x, y)`` (vector_norm: lossless scaling, exact squares,
+    compensated sum, corrected square root), bit for bit. libm's hypot, which numba's
+    ``math.hypot`` calls, differs from it in the last bit for about 0.6 % of inputs."""
+    a = abs(x)
+    b = abs(y)
+    found_nan = a != a or b != b
+    mx = 0.0
+    if a > mx:
+        mx = a
+    if b > mx:
+        mx = b
+    if math.isinf(mx):
+        return mx
+    if found_nan:
+        return math.nan
+    if mx == 0.0:
+        return mx
+    e = math.frexp(mx)[1]
+    if e < -1023:  # subnormal: a power-of-two scale would overflow, divide by the max
+        csum = 1.0
+        frac = 0.0
+        for v in (a, b):
+            v = v / mx
+            v = v * v
+            old = csum
+            csum += v
+            frac += (old - csum) + v
+        return mx * math.sqrt(csum - 1.0 + frac)
+    scale = math.ldexp(1.0, -e)
+    csum = 1.0
+    frac1 = 0.0
+    frac2 = 0.0
+    for v in (a, b):
+        v = v * scale
+        ph, pl = _dl_mul(v, v)
+        hi = csum + ph
+        lo = (csum - hi) + ph
+        csum = hi
+        frac1 += pl
+        frac2 += lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    ph, pl = _dl_mul(-h, h)
+    hi = csum + ph
+    lo = (csum - hi) + ph
+    csum = hi
+    frac1 += pl
+    frac2 += lo
+    d = csum - 1.0 + (frac1 + frac2)
+    h += d / (2.0 * h)
+    return h / scale
 
 
 @njit(cache=True)
@@ -37,7 +184,8 @@ def _regen_capacity(ws: float, radius: float, fade_mps: float, limit_nm: float) 
 @njit(cache=True)
 def _held_mean(hist: np.ndarray, n: int, x: np.ndarray, out: np.ndarray) -> int:
     """Append x to the held targets (oldest first, at most hist.shape[0]), write their mean
-    to out (summed from 0 oldest first, as Python's ``sum``); returns the new count."""
+    to out (summed from 0 oldest first, as Python's ``sum``; out may be x); returns the
+    new count."""
     taps = hist.shape[0]
     if n < taps:
         row = n
@@ -58,97 +206,20 @@ def _held_mean(hist: np.ndarray, n: int, x: np.ndarray, out: np.ndarray) -> int:
 
 
 @njit(cache=True)
-def actuator_commands(
-    torque: np.ndarray, steer: np.ndarray, t_meas: np.ndarray, s_meas: np.ndarray,
-    ws: np.ndarray, last_t: np.ndarray, last_s: np.ndarray, has_last: bool,
-    average_steer: bool, average_torque: bool, params: np.ndarray, est: np.ndarray,
-    regen: np.ndarray, flags: np.ndarray, hist_s: np.ndarray, hist_t: np.ndarray,
-    tq_out: np.ndarray, st_out: np.ndarray,
-) -> None:
-    """Observer update, the optional target averages, eq. (24) with the actuator-rate and
-    limiter-window clips: the compensating branch of ``Actuation.commands``.
-    flags (3,): [estimates initialised, steering targets held, torque targets held]."""
-    k = params[0]
-    rt = params[1]
-    rs = params[2]
-    lt = params[3]
-    ls = params[4]
-    g_steer = params[5]
-    g_drive = params[6]
-    g_brake = params[7]
-    for i in range(4):
-        if flags[0] == 0:
-            est[0, i] = t_meas[i]
-            est[1, i] = s_meas[i]
-        else:
-            est[0, i] = est[0, i] + k * (t_meas[i] - est[0, i])
-            est[1, i] = est[1, i] + k * (s_meas[i] - est[1, i])
-    flags[0] = 1
-    target_s = np.empty(4)
-    target_t = np.empty(4)
-    if average_steer:
-        flags[1] = _held_mean(hist_s, flags[1], steer, target_s)
+def _push_aims(aims: np.ndarray, n_aims: int, x: np.ndarray) -> int:
+    """Append x to the held aims (oldest first, at most aims.shape[0]); the new count."""
+    rows = aims.shape[0]
+    if n_aims < rows:
+        row = n_aims
+        n_aims += 1
     else:
-        for i in range(4):
-            target_s[i] = steer[i]
-    if average_torque:
-        flags[2] = _held_mean(hist_t, flags[2], torque, target_t)
-    else:
-        for i in range(4):
-            target_t[i] = torque[i]
+        for r in range(rows - 1):
+            for i in range(4):
+                aims[r, i] = aims[r + 1, i]
+        row = rows - 1
     for i in range(4):
-        r_i = _regen_capacity(ws[i], params[8], params[9], params[10])
-        regen[i] = r_i
-        t_o = est[0, i]
-        target = _clip(target_t[i], t_o - rt, t_o + rt)
-        motor_o = t_o if t_o > -r_i else -r_i
-        brake_o = t_o - motor_o
-        if target < -r_i:
-            u = -r_i + ((target + r_i - brake_o) * g_brake + brake_o)
-        else:
-            u = (target - motor_o) * g_drive + motor_o
-        if has_last:
-            prev = last_t[i]
-            u = _clip(u, prev - lt, prev + lt)
-        tq_out[i] = u
-        s_o = est[1, i]
-        target = _clip(target_s[i], s_o - rs, s_o + rs)
-        u = (target - s_o) * g_steer + s_o
-        if has_last:
-            prev = last_s[i]
-            u = _clip(u, prev - ls, prev + ls)
-        st_out[i] = u
-
-
-@njit(cache=True)
-def actuator_commit(
-    torque: np.ndarray, steer: np.ndarray, params: np.ndarray, est: np.ndarray,
-    regen: np.ndarray, flags: np.ndarray,
-) -> None:
-    """The declared actuator model advanced one period at the limited commands
-    (``Actuation.commit``: ``predict_torque`` and ``predict_steer`` per wheel)."""
-    if flags[0] == 0:
-        return
-    rt = params[1]
-    rs = params[2]
-    lag_drive = params[11]
-    lag_brake = params[12]
-    lag_steer = params[13]
-    for i in range(4):
-        t_o = est[0, i]
-        r_i = regen[i]
-        t_cmd = torque[i]
-        motor_o = t_o if t_o > -r_i else -r_i
-        brake_o = t_o - motor_o
-        motor_t = t_cmd if t_cmd > -r_i else -r_i
-        brake_t = t_cmd - motor_t
-        motor = motor_t + (motor_o - motor_t) * lag_drive
-        brake = brake_t + (brake_o - brake_t) * lag_brake
-        est[0, i] = t_o + _clip(motor + brake - t_o, -rt, rt)
-        s_o = est[1, i]
-        s_cmd = steer[i]
-        nxt = s_cmd + (s_o - s_cmd) * lag_steer
-        est[1, i] = s_o + _clip(nxt - s_o, -rs, rs)
+        aims[row, i] = x[i]
+    return n_aims
 
 
 @njit(cache=True)
@@ -183,62 +254,68 @@ def capped_slip_angles(
 
 
 @njit(cache=True)
-def split_lead_target(target: np.ndarray, c: float, a: float, state: np.ndarray,
-                      started: bool, out: np.ndarray) -> None:
-    """``ActuationReference.split_lead_target``: state (4, 2) [slow part r_s, the declared
-    lag's response q to the rest] per wheel, started at (target, 0) unless ``started``."""
+def _steer_targets(alpha: np.ndarray, vx: float, vy: float, yaw_rate: float,
+                   travel: np.ndarray, cfg: np.ndarray, icfg: np.ndarray, state: np.ndarray,
+                   flags: np.ndarray, road: np.ndarray, act: np.ndarray) -> None:
+    """``ActuationReference.steer_targets``: eq. (35) road-wheel targets, the actuator
+    angles (less the predicted bump steer with "ff"), the wheel-centre speeds."""
+    v_min = cfg[P_V_MIN]
+    v = vx if vx > v_min else v_min
     for i in range(4):
-        if not started:
-            state[i, 0] = target[i]
-            state[i, 1] = 0.0
-        rs = c * state[i, 0] + (1.0 - c) * target[i]
-        q = a * state[i, 1] + (1.0 - a) * (target[i] - rs)
-        state[i, 0] = rs
-        state[i, 1] = q
-        out[i] = rs + q
-
-
-@njit(cache=True)
-def split_torque_target(target: np.ndarray, c: float, lag_drive: float, lag_brake: float,
-                        regen: np.ndarray, state: np.ndarray, started: bool,
-                        out: np.ndarray) -> None:
-    """``ActuationReference.split_torque_target``: ``split_lead_target`` with the lag of the
-    motor, or of the friction brake where the target is beyond -regen."""
-    for i in range(4):
-        if not started:
-            state[i, 0] = target[i]
-            state[i, 1] = 0.0
-        a = lag_brake if target[i] < -regen[i] else lag_drive
-        rs = c * state[i, 0] + (1.0 - c) * target[i]
-        q = a * state[i, 1] + (1.0 - a) * (target[i] - rs)
-        state[i, 0] = rs
-        state[i, 1] = q
-        out[i] = rs + q
-
-
-@njit(cache=True)
-def held_aims(hist: np.ndarray, n: int, x: np.ndarray, average: bool,
-              aims: np.ndarray, n_aims: int) -> int:
-    """Append this period's eq. (24) targets (the mean of the held targets when averaging,
-    else x) to ``aims`` (oldest first, at most aims.shape[0]); returns the new count."""
-    rows = aims.shape[0]
-    if n_aims < rows:
-        row = n_aims
-        n_aims += 1
-    else:
-        for r in range(rows - 1):
-            for i in range(4):
-                aims[r, i] = aims[r + 1, i]
-        row = rows - 1
-    for i in range(4):
-        if average:
-            acc = 0.0
-            for r in range(n):
-                acc = acc + hist[r, i]
-            aims[row, i] = acc / n
+        x = cfg[P_X + i]
+        y = cfg[P_Y + i]
+        road[i] = math.atan2(vy + x * yaw_rate, v - y * yaw_rate) - alpha[i]
+        state[S_WHEEL_VX, i] = (py_hypot(vx - y * yaw_rate, vy + x * yaw_rate)
+                                * math.cos(alpha[i]))
+        if icfg[I_FF] != 0:
+            act[i] = road[i] - cfg[P_BUMP + i] * travel[i]
         else:
-            aims[row, i] = x[i]
-    return n_aims
+            act[i] = road[i]
+    flags[F_WHEEL_VX] = 1
+
+
+@njit(cache=True)
+def _limit_slip(torque: np.ndarray, ws: np.ndarray, cfg: np.ndarray, state: np.ndarray,
+                flags: np.ndarray) -> None:
+    """``ActuationReference.limit_slip`` on torque, in place."""
+    gain = cfg[P_SLIP_GAIN]
+    if flags[F_WHEEL_VX] == 0 or gain <= 0.0:
+        return
+    r = cfg[P_RADIUS]
+    for i in range(4):
+        v = state[S_WHEEL_VX, i]
+        if v < cfg[P_V_MIN]:
+            continue
+        w = ws[i]
+        w_hi = v * (1.0 + cfg[P_KAPPA_DRIVE_MAX]) / r
+        w_lo = v * (1.0 + cfg[P_KAPPA_BRAKE_MIN]) / r
+        if w > w_hi and torque[i] > 0.0:
+            t = torque[i] - gain * (w - w_hi)
+            torque[i] = t if t > 0.0 else 0.0  # max(0.0, t)
+        elif w < w_lo and torque[i] < 0.0:
+            t = torque[i] + gain * (w_lo - w)
+            torque[i] = t if t < 0.0 else 0.0  # min(0.0, t)
+
+
+@njit(cache=True)
+def _split(target: np.ndarray, c: float, lag_a: float, lag_b: float, regen: np.ndarray,
+           use_regen: bool, state: np.ndarray, row: int, started: bool, out: np.ndarray
+           ) -> None:
+    """``ActuationReference.split_lead_target`` (lag a) and ``split_torque_target`` (with
+    use_regen: lag b where the target is beyond -regen): state rows row, row + 1 are
+    [slow part r_s, the declared lag's response q to the rest], started at (target, 0)
+    unless ``started``. out may be target."""
+    for i in range(4):
+        t = target[i]
+        if not started:
+            state[row, i] = t
+            state[row + 1, i] = 0.0
+        a = lag_b if (use_regen and t < -regen[i]) else lag_a
+        rs = c * state[row, i] + (1.0 - c) * t
+        q = a * state[row + 1, i] + (1.0 - a) * (t - rs)
+        state[row, i] = rs
+        state[row + 1, i] = q
+        out[i] = rs + q
 
 
 @njit(cache=True)
@@ -304,21 +381,185 @@ def _horizon_cost(u0: float, x0: float, t0: float, v: float, n: int, r_i: float,
 
 
 @njit(cache=True)
-def keep_directions(cmd: np.ndarray, last: np.ndarray, step: np.ndarray, est: np.ndarray,
-                    aims: np.ndarray, n_aims: int, horizon: int, regen: np.ndarray,
-                    torque: bool, params: np.ndarray) -> None:
-    """The reversal rule of ``ActuationReference.commands`` on the limited commands cmd
-    (in place): a command turning back against its last step is held at the last command
-    unless turning back brings the declared model closer over ``horizon`` periods."""
+def _keeps_direction(u: float, prev: float, step: float, x0: float, aims: np.ndarray,
+                     n_aims: int, horizon: int, r_i: float, torque: bool, i: int,
+                     params: np.ndarray) -> bool:
+    """The reversal rule: hold prev instead of u when u turns the command back against
+    its last step and turning back does not bring the declared model closer to the
+    target (extrapolated at the held aims' mean rate) over ``horizon`` periods."""
+    if not ((u - prev) * step < 0.0):
+        return False
     m = n_aims - 1
+    aim = aims[m, i]
+    v = (aims[m, i] - aims[0, i]) / m if m > 0 else 0.0
+    turn = _horizon_cost(u, x0, aim, v, horizon, r_i, torque, params)
+    hold = _horizon_cost(prev, x0, aim, v, horizon, r_i, torque, params)
+    return not turn < hold
+
+
+@njit(cache=True)
+def _commands(torque: np.ndarray, steer: np.ndarray, t_meas: np.ndarray,
+              s_meas: np.ndarray, ws: np.ndarray, has_ws: bool, last_t: np.ndarray,
+              last_s: np.ndarray, has_last: bool, cfg: np.ndarray, icfg: np.ndarray,
+              state: np.ndarray, flags: np.ndarray, hist_s: np.ndarray, hist_t: np.ndarray,
+              aims_t: np.ndarray, aims_s: np.ndarray, tq_out: np.ndarray,
+              st_out: np.ndarray) -> None:
+    """``ActuationReference.commands``: the slip limiter on torque (in place), then with
+    compensation the observer update, the steering and torque target splits and
+    averages, eq. (24) with the actuator-rate and limiter-window clips and the reversal
+    rule. torque and steer may be overwritten."""
+    if has_ws:
+        _limit_slip(torque, ws, cfg, state, flags)
+    if icfg[I_COMPENSATE] == 0:
+        for i in range(4):
+            tq_out[i] = torque[i]
+            st_out[i] = steer[i]
+        return
+    k = cfg[P_OBSERVER_GAIN]
     for i in range(4):
-        u = cmd[i]
-        prev = last[i]
-        if not ((u - prev) * step[i] < 0.0):
-            continue
-        aim = aims[m, i]
-        v = (aims[m, i] - aims[0, i]) / m if m > 0 else 0.0
-        turn = _horizon_cost(u, est[i], aim, v, horizon, regen[i], torque, params)
-        hold = _horizon_cost(prev, est[i], aim, v, horizon, regen[i], torque, params)
-        if not turn < hold:
-            cmd[i] = prev
+        if flags[F_EST] == 0:
+            state[S_EST_T, i] = t_meas[i]
+            state[S_EST_S, i] = s_meas[i]
+        else:
+            state[S_EST_T, i] = state[S_EST_T, i] + k * (t_meas[i] - state[S_EST_T, i])
+            state[S_EST_S, i] = state[S_EST_S, i] + k * (s_meas[i] - state[S_EST_S, i])
+    flags[F_EST] = 1
+    if icfg[I_SPLIT_STEER] != 0:
+        _split(steer, cfg[P_SPLIT_STEER], cfg[P_LAG_STEER], 0.0, steer, False, state,
+               S_SPLIT_S, flags[F_SPLIT_S] != 0, steer)
+        flags[F_SPLIT_S] = 1
+    if icfg[I_AVERAGE_STEER] != 0:
+        flags[F_HIST_S] = _held_mean(hist_s, flags[F_HIST_S], steer, steer)
+    regen = state[S_REGEN]
+    for i in range(4):
+        w = ws[i] if has_ws else 1e6
+        regen[i] = _regen_capacity(w, cfg[P_RADIUS], cfg[P_REGEN_FADE], cfg[P_REGEN_LIMIT])
+    if icfg[I_SPLIT_TORQUE] != 0:
+        _split(torque, cfg[P_SPLIT_TORQUE], cfg[P_LAG_DRIVE], cfg[P_LAG_BRAKE], regen, True,
+               state, S_SPLIT_T, flags[F_SPLIT_T] != 0, torque)
+        flags[F_SPLIT_T] = 1
+    if icfg[I_AVERAGE_TORQUE] != 0:
+        flags[F_HIST_T] = _held_mean(hist_t, flags[F_HIST_T], torque, torque)
+    nt = icfg[I_REVERSAL_TORQUE]
+    ns = icfg[I_REVERSAL_STEER]
+    if nt > 0:
+        flags[F_AIMS_T] = _push_aims(aims_t, flags[F_AIMS_T], torque)
+    if ns > 0:
+        flags[F_AIMS_S] = _push_aims(aims_s, flags[F_AIMS_S], steer)
+    rt = cfg[P_ACT_RATE_TORQUE]
+    rs = cfg[P_ACT_RATE_STEER]
+    lt = cfg[P_LIM_RATE_TORQUE]
+    ls = cfg[P_LIM_RATE_STEER]
+    g_steer = cfg[P_GAIN_STEER]
+    g_drive = cfg[P_GAIN_DRIVE]
+    g_brake = cfg[P_GAIN_BRAKE]
+    for i in range(4):
+        r_i = regen[i]
+        t_o = state[S_EST_T, i]
+        target = _clip(torque[i], t_o - rt, t_o + rt)
+        motor_o = t_o if t_o > -r_i else -r_i
+        brake_o = t_o - motor_o
+        if target < -r_i:
+            u = -r_i + ((target + r_i - brake_o) * g_brake + brake_o)
+        else:
+            u = (target - motor_o) * g_drive + motor_o
+        if has_last:
+            prev = last_t[i]
+            u = _clip(u, prev - lt, prev + lt)
+            if nt > 0 and _keeps_direction(u, prev, state[S_STEP_T, i], t_o, aims_t,
+                                           flags[F_AIMS_T], nt, r_i, True, i, cfg):
+                u = prev
+        tq_out[i] = u
+        s_o = state[S_EST_S, i]
+        target = _clip(steer[i], s_o - rs, s_o + rs)
+        u = (target - s_o) * g_steer + s_o
+        if has_last:
+            prev = last_s[i]
+            u = _clip(u, prev - ls, prev + ls)
+            if ns > 0 and _keeps_direction(u, prev, state[S_STEP_S, i], s_o, aims_s,
+                                           flags[F_AIMS_S], ns, 0.0, False, i, cfg):
+                u = prev
+        st_out[i] = u
+
+
+@njit(cache=True)
+def actuation_commands(
+    torque: np.ndarray, steer: np.ndarray, t_meas: np.ndarray, s_meas: np.ndarray,
+    ws: np.ndarray, has_ws: bool, last_t: np.ndarray, last_s: np.ndarray, has_last: bool,
+    cfg: np.ndarray, icfg: np.ndarray, state: np.ndarray, flags: np.ndarray,
+    hist_s: np.ndarray, hist_t: np.ndarray, aims_t: np.ndarray, aims_s: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """``ActuationReference.commands`` into out (2, 4) [torque, steering] (the inputs are
+    left as they are)."""
+    tq = torque.copy()
+    st = steer.copy()
+    _commands(tq, st, t_meas, s_meas, ws, has_ws, last_t, last_s, has_last, cfg, icfg,
+              state, flags, hist_s, hist_t, aims_t, aims_s, out[0], out[1])
+
+
+@njit(cache=True)
+def actuation_steer_targets(alpha: np.ndarray, vx: float, vy: float, yaw_rate: float,
+                            travel: np.ndarray, cfg: np.ndarray, icfg: np.ndarray,
+                            state: np.ndarray, flags: np.ndarray, out: np.ndarray) -> None:
+    """``ActuationReference.steer_targets`` into out (2, 4) [road-wheel, actuator]."""
+    _steer_targets(alpha, vx, vy, yaw_rate, travel, cfg, icfg, state, flags, out[0], out[1])
+
+
+@njit(cache=True)
+def actuation_step(
+    f: np.ndarray, a_plan: float, fz: np.ndarray, mu: float, vx: float, vy: float,
+    yaw_rate: float, travel: np.ndarray, t_meas: np.ndarray, s_meas: np.ndarray,
+    ws: np.ndarray, has_ws: bool, last_t: np.ndarray, last_s: np.ndarray, has_last: bool,
+    cfg: np.ndarray, icfg: np.ndarray, util_table: np.ndarray, g_table: np.ndarray,
+    state: np.ndarray, flags: np.ndarray, hist_s: np.ndarray, hist_t: np.ndarray,
+    aims_t: np.ndarray, aims_s: np.ndarray, out: np.ndarray,
+) -> int:
+    """``ActuationReference.step`` with the default inverse table, one period of the
+    lower layer: out (4, 4) rows [torque command, steering command, road-wheel targets,
+    slip angles]; returns the status bits (``STATUS_*``)."""
+    status = 0
+    alpha = out[3]
+    a = capped_slip_angles(f, fz, mu, cfg[P_UTIL_MAX], util_table, g_table,
+                           cfg[P_CS_PER_FZ], cfg[P_CA_PER_FZ])
+    for i in range(4):
+        if math.isfinite(a[i]):
+            alpha[i] = a[i]
+        else:
+            alpha[i] = 0.0
+            status |= STATUS_ALPHA_ZEROED
+    torque = np.empty(4)
+    steer = np.empty(4)
+    r = cfg[P_RADIUS]
+    spin = cfg[P_IW_OVER_R] * a_plan
+    for i in range(4):
+        torque[i] = f[2 * i] * r + spin
+    _steer_targets(alpha, vx, vy, yaw_rate, travel, cfg, icfg, state, flags, out[2], steer)
+    _commands(torque, steer, t_meas, s_meas, ws, has_ws, last_t, last_s, has_last, cfg,
+              icfg, state, flags, hist_s, hist_t, aims_t, aims_s, out[0], out[1])
+    for i in range(4):
+        if not (math.isfinite(out[0, i]) and math.isfinite(out[1, i])):
+            status |= STATUS_NONFINITE_COMMAND
+    return status
+
+
+@njit(cache=True)
+def actuation_commit(torque: np.ndarray, steer: np.ndarray, cfg: np.ndarray,
+                     state: np.ndarray, flags: np.ndarray) -> None:
+    """``ActuationReference.commit``: the last committed commands and their steps, and
+    the declared actuator model advanced one period at the limited commands."""
+    for i in range(4):
+        if flags[F_CMD] != 0:
+            state[S_STEP_T, i] = torque[i] - state[S_CMD_T, i]
+            state[S_STEP_S, i] = steer[i] - state[S_CMD_S, i]
+        state[S_CMD_T, i] = torque[i]
+        state[S_CMD_S, i] = steer[i]
+    flags[F_CMD] = 1
+    if flags[F_EST] == 0:
+        return
+    rt = cfg[P_ACT_RATE_TORQUE]
+    rs = cfg[P_ACT_RATE_STEER]
+    for i in range(4):
+        state[S_EST_T, i] = _predict_torque(state[S_EST_T, i], torque[i], state[S_REGEN, i],
+                                            cfg[P_LAG_DRIVE], cfg[P_LAG_BRAKE], rt)
+        state[S_EST_S, i] = _predict_steer(state[S_EST_S, i], steer[i], cfg[P_LAG_STEER], rs)

@@ -52,17 +52,15 @@ import numpy as np
 
 from dbc.types import Commands
 from ecu.calibration import Calibration
-from ecu.numeric import V_MIN_MPS
+from ecu.numeric import V_MIN_MPS, all_finite
 
+from . import _actuation_kernel as kn
 from ._actuation_kernel import (
-    _regen_capacity,
-    actuator_commands,
-    actuator_commit,
+    actuation_commands,
+    actuation_commit,
+    actuation_steer_targets,
+    actuation_step,
     capped_slip_angles,
-    held_aims,
-    keep_directions,
-    split_lead_target,
-    split_torque_target,
 )
 
 SlipAngleFn = Callable[[np.ndarray, np.ndarray, float, np.ndarray], np.ndarray]
@@ -91,6 +89,10 @@ def _default_slip_angle_fn(cal: Calibration) -> SlipAngleFn:
     from ecu.tire import BrushTire
 
     return BrushTire.from_calibration(cal).slip_angle_for
+
+
+STATUS_ALPHA_ZEROED = kn.STATUS_ALPHA_ZEROED
+STATUS_NONFINITE_COMMAND = kn.STATUS_NONFINITE_COMMAND
 
 
 def lag_factor(tau_s: float, period_s: float) -> float:
@@ -422,6 +424,42 @@ class ActuationReference:
         nxt = s_cmd + (s_o - s_cmd) * self.lag_steer
         return s_o + _clip(nxt - s_o, -self.act_rate_steer, self.act_rate_steer)
 
+    def step(
+        self,
+        f: np.ndarray,
+        accel_x_mps2: float,
+        fz_hat: np.ndarray,
+        mu: float,
+        vx: float,
+        vy: float,
+        yaw_rate: float,
+        travel_m: np.ndarray,
+        torque_meas_nm: np.ndarray,
+        steer_meas_rad: np.ndarray,
+        wheel_speed_rad_s: np.ndarray | None = None,
+        last_cmd: Commands | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, list[float], np.ndarray, int]:
+        """One period of the lower layer from the allocated forces f (8,): eq. (4) torques
+        at the planned acceleration, the inverse tire's slip angles (a non-finite one
+        zeroed), the eq. (35) targets and eq. (24) commands.
+
+        Returns (torque_nm, steer_rad, road-wheel targets, slip angles, status), status
+        bit 0 (``STATUS_ALPHA_ZEROED``): a slip angle was non-finite and zeroed; bit 1
+        (``STATUS_NONFINITE_COMMAND``): a command is non-finite (the caller holds its last).
+        """
+        torque = self.wheel_torque(f[0::2], accel_x_mps2)
+        alpha = self.slip_angles(f, fz_hat, mu)
+        status = 0
+        if not all_finite(alpha.tolist()):
+            status |= STATUS_ALPHA_ZEROED
+            alpha = np.where(np.isfinite(alpha), alpha, 0.0)
+        road, steer_act = self.steer_targets(alpha, vx, vy, yaw_rate, travel_m)
+        tq, st = self.commands(torque, steer_act, torque_meas_nm, steer_meas_rad,
+                               wheel_speed_rad_s, last_cmd)
+        if not (all_finite(tq.tolist()) and all_finite(st.tolist())):
+            status |= STATUS_NONFINITE_COMMAND
+        return tq, st, road, alpha, status
+
     def window_steer_rad(self, steer_meas_rad: np.ndarray, last_cmd: Commands | None
                          ) -> np.ndarray:
         """The actuator angle the allocation's steering window (eqs. 32-34) is built on.
@@ -537,20 +575,30 @@ class ActuationReference:
 _F64 = np.dtype(np.float64)
 
 
+def _is_c4(x: object) -> bool:
+    """A contiguous float64 (4,) array: what the kernels take as it is."""
+    return (type(x) is np.ndarray and x.shape == (4,) and x.dtype == _F64  # type: ignore[union-attr]
+            and x.flags.c_contiguous)  # type: ignore[union-attr]
+
+
 def _as_c4(x: object) -> np.ndarray:
     """x as a contiguous float64 (4,) array (x itself when it already is one)."""
-    if type(x) is np.ndarray and x.shape == (4,) and x.dtype == _F64 and x.flags.c_contiguous:
-        return x
+    if _is_c4(x):
+        return x  # type: ignore[return-value]
     return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(4))
 
 
 class Actuation(ActuationReference):
-    """The lower layer with eq. (24)'s observer, target averages, compensation and actuator
-    model step compiled (``ecu._actuation_kernel``); equal to :class:`ActuationReference`.
+    """The lower layer compiled (``ecu._actuation_kernel``); equal to
+    :class:`ActuationReference` bit for bit.
 
-    The actuator model's state lives in arrays: ``_est`` (2, 4) torque and steering
-    estimates, ``_regen_nm`` (4,), ``_flags`` (3,) [estimates set, steering targets held,
-    torque targets held] and the held targets ``_hist_s`` / ``_hist_t``."""
+    ``step`` is one kernel call per period (with the default inverse table and float64
+    arrays; otherwise the reference's composition of the compiled methods), ``commit``
+    another. The state lives in preallocated arrays: ``_state`` (12, 4) (observer
+    estimates, motor braking capacity, last commands and their steps, wheel-centre
+    speeds, the two target splits; rows ``_actuation_kernel.S_*``), ``_flags`` (counters
+    and set-flags, ``F_*``), the held targets ``_hist_s`` / ``_hist_t`` and the held aims
+    of the reversal rule ``_aims_s_arr`` / ``_aims_t_arr``."""
 
     def __init__(
         self,
@@ -565,37 +613,86 @@ class Actuation(ActuationReference):
         self._tire = BrushTire.from_calibration(cal) if slip_angle_fn is None else None
         super().__init__(cal, steering, compensate_dynamics,
                          slip_angle_fn or (self._tire.slip_angle_for if self._tire else None))
-        self._params = np.array([
+        p = np.zeros(kn.N_PARAMS)
+        p[:14] = [
             self.observer_gain, self.act_rate_torque, self.act_rate_steer,
             self.lim_rate_torque, self.lim_rate_steer, self.gain_steer, self.gain_drive,
             self.gain_brake, cal.wheel_radius_m, cal.regen_fade_mps, cal.regen_limit_nm,
             self.lag_drive, self.lag_brake, self.lag_steer,
-        ], dtype=float)
+        ]
+        inv = self._tire.inverse if self._tire is not None else None
+        p[kn.P_CS_PER_FZ] = inv.cs_per_fz if inv is not None else 0.0
+        p[kn.P_CA_PER_FZ] = inv.ca_per_fz if inv is not None else 0.0
+        p[kn.P_UTIL_MAX] = self.inverse_util_max
+        p[kn.P_IW_OVER_R] = self.iw_over_r
+        p[kn.P_KAPPA_DRIVE_MAX] = self.kappa_drive_max
+        p[kn.P_KAPPA_BRAKE_MIN] = self.kappa_brake_min
+        p[kn.P_SLIP_GAIN] = self.slip_gain
+        p[kn.P_SPLIT_STEER] = self.split_steer
+        p[kn.P_SPLIT_TORQUE] = self.split_torque
+        p[kn.P_V_MIN] = V_MIN_MPS
+        p[kn.P_X:kn.P_X + 4] = self.x
+        p[kn.P_Y:kn.P_Y + 4] = self.y
+        p[kn.P_BUMP:kn.P_BUMP + 4] = self.bump
+        self._params = p
+        lead_steer = self.gain_steer > 1.0
+        lead_torque = self.gain_drive > 1.0 or self.gain_brake > 1.0
+        sw = np.zeros(kn.N_SWITCHES, dtype=np.int64)
+        sw[kn.I_FF] = steering == "ff"
+        sw[kn.I_COMPENSATE] = bool(compensate_dynamics)
+        sw[kn.I_SPLIT_STEER] = lead_steer and self.split_steer > 0.0
+        sw[kn.I_AVERAGE_STEER] = lead_steer and self.input_taps > 1
+        sw[kn.I_SPLIT_TORQUE] = lead_torque and self.split_torque > 0.0
+        sw[kn.I_AVERAGE_TORQUE] = lead_torque and self.torque_taps > 1
+        sw[kn.I_REVERSAL_TORQUE] = self.reversal_torque
+        sw[kn.I_REVERSAL_STEER] = self.reversal_steer
+        self._switches = sw
+        self._dummy4 = np.zeros(4)
+        self._load_kernels()
 
     def reset(self) -> None:
         """Forget the actuator model's state (the next step starts from the measurement)."""
-        self._est = np.zeros((2, 4))
-        self._regen_nm = np.full(4, math.inf)
-        self._flags = np.zeros(3, dtype=np.int64)
+        self._state = np.zeros((kn.N_STATE_ROWS, 4))
+        self._state[kn.S_REGEN] = math.inf
+        self._flags = np.zeros(kn.N_FLAGS, dtype=np.int64)
         self._hist_s = np.zeros((max(1, self.input_taps), 4))
         self._hist_t = np.zeros((max(1, self.torque_taps), 4))
-        self._split_state = np.zeros((4, 2))
-        self._split_started = False
-        self._split_t_state = np.zeros((4, 2))
-        self._split_t_started = False
-        # the eq. (24) targets held for the reversal rule (torque, steering) and counts
         self._aims_t_arr = np.zeros((self.reversal_torque + 1, 4))
         self._aims_s_arr = np.zeros((self.reversal_steer + 1, 4))
-        self._aims_count = [0, 0]
-        self._cmd_arr: np.ndarray | None = None  # (2, 4) last committed torque, steering
-        self._step_arr = np.zeros((2, 4))
-        self._wheel_vx = None
+
+    def _load_kernels(self) -> None:
+        """Call each kernel once, then reset: the first real period finds them compiled
+        (loading one from the on-disk cache inside a period costs milliseconds)."""
+        z4 = np.zeros(4)
+        last = Commands(torque_nm=np.zeros(4), steer_rad=np.zeros(4))
+        if self._tire is not None:
+            self.step(np.zeros(8), 0.0, np.full(4, 3000.0), 1.0, 10.0, 0.0, 0.0, z4, z4, z4,
+                      z4, last)
+        self.steer_targets(z4, 10.0, 0.0, 0.0, z4)
+        self.commands(z4, z4, z4, z4, z4, last)
+        self.commit(z4, z4)
+        self.reset()
+
+    @property
+    def _wheel_vx(self) -> list[float] | None:  # type: ignore[override]
+        """The wheel-centre speeds of the last ``steer_targets`` (the reference's list)."""
+        return self._state[kn.S_WHEEL_VX].tolist() if self._flags[kn.F_WHEEL_VX] else None
+
+    @_wheel_vx.setter
+    def _wheel_vx(self, value: list[float] | None) -> None:
+        if not hasattr(self, "_flags"):  # the reference's reset, before the arrays exist
+            return
+        if value is None:
+            self._flags[kn.F_WHEEL_VX] = 0
+        else:
+            self._state[kn.S_WHEEL_VX] = value
+            self._flags[kn.F_WHEEL_VX] = 1
 
     def window_steer_rad(self, steer_meas_rad: np.ndarray, last_cmd: Commands | None
                          ) -> np.ndarray:
         """``ActuationReference.window_steer_rad`` on the array state."""
-        if self.compensate_dynamics and self._flags[0]:
-            return self._est[1].copy()
+        if self.compensate_dynamics and self._flags[kn.F_EST]:
+            return self._state[kn.S_EST_S].copy()
         if not self.compensate_dynamics and last_cmd is not None and self.lag_steer > 0.0:
             return np.array(last_cmd.steer_rad, dtype=float)
         return np.asarray(steer_meas_rad, dtype=float)
@@ -611,6 +708,23 @@ class Actuation(ActuationReference):
                                   self.inverse_util_max, inv._util, inv._g, inv.cs_per_fz,
                                   inv.ca_per_fz)
 
+    def steer_targets(
+        self,
+        alpha: np.ndarray,
+        vx: float,
+        vy: float,
+        yaw_rate: float,
+        travel_m: np.ndarray,
+    ) -> tuple[list[float], list[float]]:
+        """``ActuationReference.steer_targets``, compiled (wheel-centre speeds by
+        CPython's own hypot, ``_actuation_kernel.py_hypot``)."""
+        if not (type(vx) is float and type(vy) is float and type(yaw_rate) is float):
+            return super().steer_targets(alpha, vx, vy, yaw_rate, travel_m)
+        out = np.empty((2, 4))
+        actuation_steer_targets(_as_c4(alpha), vx, vy, yaw_rate, _as_c4(travel_m),
+                                self._params, self._switches, self._state, self._flags, out)
+        return out[0].tolist(), out[1].tolist()
+
     def commands(
         self,
         torque_nm: list[float],
@@ -620,66 +734,67 @@ class Actuation(ActuationReference):
         wheel_speed_rad_s: np.ndarray | None = None,
         last_cmd: Commands | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``ActuationReference.commands``, its compensating branch compiled."""
-        if wheel_speed_rad_s is not None:
-            torque_nm = self.limit_slip(list(torque_nm), wheel_speed_rad_s)
-        if not self.compensate_dynamics:
-            return np.array(torque_nm), np.array(steer_act_rad)
-        ws = _as_c4(wheel_speed_rad_s) if wheel_speed_rad_s is not None else np.full(4, 1e6)
+        """``ActuationReference.commands``, compiled."""
+        has_ws = wheel_speed_rad_s is not None
+        ws = _as_c4(wheel_speed_rad_s) if has_ws else self._dummy4
         if last_cmd is not None:
             last_t, last_s = _as_c4(last_cmd.torque_nm), _as_c4(last_cmd.steer_rad)
         else:
-            last_t = last_s = ws
-        steer = _as_c4(steer_act_rad)
-        if self.gain_steer > 1.0 and self.split_steer > 0.0:
-            split = np.empty(4)
-            split_lead_target(steer, self.split_steer, self.lag_steer, self._split_state,
-                              self._split_started, split)
-            self._split_started = True
-            steer = split
-        torque = _as_c4(torque_nm)
-        if (self.gain_drive > 1.0 or self.gain_brake > 1.0) and self.split_torque > 0.0:
-            p = self._params
-            regen = np.array([_regen_capacity(ws[i], p[8], p[9], p[10]) for i in range(4)])
-            split = np.empty(4)
-            split_torque_target(torque, self.split_torque, self.lag_drive, self.lag_brake,
-                                regen, self._split_t_state, self._split_t_started, split)
-            self._split_t_started = True
-            torque = split
-        tq = np.empty(4)
-        st = np.empty(4)
-        average_steer = self.gain_steer > 1.0 and self.input_taps > 1
-        average_torque = (self.gain_drive > 1.0 or self.gain_brake > 1.0) and self.torque_taps > 1
-        actuator_commands(
-            torque, steer, _as_c4(torque_meas_nm),
-            _as_c4(steer_meas_rad), ws, last_t, last_s, last_cmd is not None,
-            average_steer, average_torque,
-            self._params, self._est, self._regen_nm, self._flags, self._hist_s, self._hist_t,
-            tq, st,
+            last_t = last_s = self._dummy4
+        out = np.empty((2, 4))
+        actuation_commands(
+            _as_c4(torque_nm), _as_c4(steer_act_rad), _as_c4(torque_meas_nm),
+            _as_c4(steer_meas_rad), ws, has_ws, last_t, last_s, last_cmd is not None,
+            self._params, self._switches, self._state, self._flags, self._hist_s,
+            self._hist_t, self._aims_t_arr, self._aims_s_arr, out,
         )
-        if self.reversal_torque > 0:
-            self._aims_count[0] = held_aims(self._hist_t, int(self._flags[2]), torque,
-                                            average_torque, self._aims_t_arr,
-                                            self._aims_count[0])
-            if last_cmd is not None:
-                keep_directions(tq, last_t, self._step_arr[0], self._est[0], self._aims_t_arr,
-                                self._aims_count[0], self.reversal_torque, self._regen_nm,
-                                True, self._params)
-        if self.reversal_steer > 0:
-            self._aims_count[1] = held_aims(self._hist_s, int(self._flags[1]), steer,
-                                            average_steer, self._aims_s_arr,
-                                            self._aims_count[1])
-            if last_cmd is not None:
-                keep_directions(st, last_s, self._step_arr[1], self._est[1], self._aims_s_arr,
-                                self._aims_count[1], self.reversal_steer, self._regen_nm,
-                                False, self._params)
-        return tq, st
+        return out[0], out[1]
+
+    def step(
+        self,
+        f: np.ndarray,
+        accel_x_mps2: float,
+        fz_hat: np.ndarray,
+        mu: float,
+        vx: float,
+        vy: float,
+        yaw_rate: float,
+        travel_m: np.ndarray,
+        torque_meas_nm: np.ndarray,
+        steer_meas_rad: np.ndarray,
+        wheel_speed_rad_s: np.ndarray | None = None,
+        last_cmd: Commands | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, list[float], np.ndarray, int]:
+        """``ActuationReference.step`` in one kernel call (``actuation_step``) for the
+        default inverse table, float64 arrays and float scalars; the road-wheel targets
+        come as an array. Otherwise the reference's composition of the compiled methods."""
+        if wheel_speed_rad_s is None:
+            ws, has_ws = self._dummy4, False
+        else:
+            ws, has_ws = wheel_speed_rad_s, True
+        if last_cmd is None:
+            last_t = last_s = self._dummy4
+        else:
+            last_t, last_s = last_cmd.torque_nm, last_cmd.steer_rad
+        if not (self._tire is not None and type(f) is np.ndarray and f.shape == (8,)
+                and f.dtype == _F64 and f.flags.c_contiguous and type(accel_x_mps2) is float
+                and type(mu) is float and type(vx) is float and type(vy) is float
+                and type(yaw_rate) is float and _is_c4(fz_hat) and _is_c4(travel_m)
+                and _is_c4(torque_meas_nm) and _is_c4(steer_meas_rad) and _is_c4(ws)
+                and _is_c4(last_t) and _is_c4(last_s)):
+            return super().step(f, accel_x_mps2, fz_hat, mu, vx, vy, yaw_rate, travel_m,
+                                torque_meas_nm, steer_meas_rad, wheel_speed_rad_s, last_cmd)
+        inv = self._tire.inverse
+        out = np.empty((4, 4))
+        status = actuation_step(
+            f, accel_x_mps2, fz_hat, mu, vx, vy, yaw_rate, travel_m, torque_meas_nm,
+            steer_meas_rad, ws, has_ws, last_t, last_s, last_cmd is not None,
+            self._params, self._switches, inv._util, inv._g, self._state, self._flags,
+            self._hist_s, self._hist_t, self._aims_t_arr, self._aims_s_arr, out,
+        )
+        return out[0], out[1], out[2], out[3], status
 
     def commit(self, torque_nm: np.ndarray, steer_rad: np.ndarray) -> None:
         """The commands that left the limiter: advance the actuator model by one period."""
-        tq, st = _as_c4(torque_nm), _as_c4(steer_rad)
-        if self._cmd_arr is not None:
-            self._step_arr[0] = tq - self._cmd_arr[0]
-            self._step_arr[1] = st - self._cmd_arr[1]
-        self._cmd_arr = np.array([tq, st])
-        actuator_commit(tq, st, self._params, self._est, self._regen_nm, self._flags)
+        actuation_commit(_as_c4(torque_nm), _as_c4(steer_rad), self._params, self._state,
+                         self._flags)

@@ -17,7 +17,7 @@ import numpy as np
 
 from dbc.codec import sensor_specs
 from dbc.types import Commands, Sensors
-from ecu.actuation import Actuation
+from ecu.actuation import STATUS_ALPHA_ZEROED, STATUS_NONFINITE_COMMAND, Actuation
 from ecu.allocation import Allocator, effectiveness_matrix
 from ecu.allocation.constraints import ConstraintInputs
 from ecu.calibration import Calibration
@@ -383,18 +383,13 @@ class Controller:
 
         a_plan = (float(achieved[0]) - resistance_n(cal, s.vx_mps)) / cal.mass_kg
         act = self.actuation
-        torque = act.wheel_torque(f[0::2], a_plan)
-        alpha = act.slip_angles(f, fz_hat, mu)
-        if not all_finite(alpha.tolist()):
+        tq_cmd, st_cmd, road, alpha, act_status = act.step(
+            f, a_plan, fz_hat, mu, s.vx_mps, s.vy_mps, s.yaw_rate_rad_s, s.susp_travel_m,
+            s.torque_nm, s.steer_rad, s.wheel_speed_rad_s, last_out,
+        )
+        if act_status & STATUS_ALPHA_ZEROED:
             errors.append("inverse tire table returned non-finite slip angles; zeroed")
-            alpha = np.where(np.isfinite(alpha), alpha, 0.0)
-        road, steer_act = act.steer_targets(
-            alpha, s.vx_mps, s.vy_mps, s.yaw_rate_rad_s, s.susp_travel_m
-        )
-        tq_cmd, st_cmd = act.commands(
-            torque, steer_act, s.torque_nm, s.steer_rad, s.wheel_speed_rad_s, last_out,
-        )
-        if not (all_finite(tq_cmd.tolist()) and all_finite(st_cmd.tolist())):
+        if act_status & STATUS_NONFINITE_COMMAND:
             errors.append("non-finite actuator demand; previous command held")
             tq_cmd = np.where(np.isfinite(tq_cmd), tq_cmd, self._last_cmd.torque_nm)
             st_cmd = np.where(np.isfinite(st_cmd), st_cmd, self._last_cmd.steer_rad)
