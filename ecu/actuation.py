@@ -577,8 +577,8 @@ _F64 = np.dtype(np.float64)
 
 def _is_c4(x: object) -> bool:
     """A contiguous float64 (4,) array: what the kernels take as it is."""
-    return (type(x) is np.ndarray and x.shape == (4,) and x.dtype == _F64  # type: ignore[union-attr]
-            and x.flags.c_contiguous)  # type: ignore[union-attr]
+    return (type(x) is np.ndarray and x.shape == (4,) and x.dtype == _F64
+            and x.flags.c_contiguous)
 
 
 def _as_c4(x: object) -> np.ndarray:
@@ -669,12 +669,12 @@ class Actuation(ActuationReference):
             self.step(np.zeros(8), 0.0, np.full(4, 3000.0), 1.0, 10.0, 0.0, 0.0, z4, z4, z4,
                       z4, last)
         self.steer_targets(z4, 10.0, 0.0, 0.0, z4)
-        self.commands(z4, z4, z4, z4, z4, last)
+        self.commands([0.0] * 4, [0.0] * 4, z4, z4, z4, last)
         self.commit(z4, z4)
         self.reset()
 
     @property
-    def _wheel_vx(self) -> list[float] | None:  # type: ignore[override]
+    def _wheel_vx(self) -> list[float] | None:
         """The wheel-centre speeds of the last ``steer_targets`` (the reference's list)."""
         return self._state[kn.S_WHEEL_VX].tolist() if self._flags[kn.F_WHEEL_VX] else None
 
