@@ -661,15 +661,19 @@ class Actuation(ActuationReference):
         self._aims_s_arr = np.zeros((self.reversal_steer + 1, 4))
 
     def _load_kernels(self) -> None:
-        """Call each kernel once, then reset: the first real period finds them compiled
-        (loading one from the on-disk cache inside a period costs milliseconds)."""
+        """Call the kernels of the per-period path once, then reset: the first real period
+        finds them loaded (loading one from the on-disk cache inside a period costs
+        milliseconds). With the default inverse table that is ``actuation_step`` (the
+        method-by-method kernels serve only other input types); with a custom one the
+        method-by-method ones."""
         z4 = np.zeros(4)
         last = Commands(torque_nm=np.zeros(4), steer_rad=np.zeros(4))
         if self._tire is not None:
             self.step(np.zeros(8), 0.0, np.full(4, 3000.0), 1.0, 10.0, 0.0, 0.0, z4, z4, z4,
                       z4, last)
-        self.steer_targets(z4, 10.0, 0.0, 0.0, z4)
-        self.commands([0.0] * 4, [0.0] * 4, z4, z4, z4, last)
+        else:
+            self.steer_targets(z4, 10.0, 0.0, 0.0, z4)
+            self.commands([0.0] * 4, [0.0] * 4, z4, z4, z4, last)
         self.commit(z4, z4)
         self.reset()
 
