@@ -13,7 +13,9 @@ prints, per stage, the share of periods whose first difference reverses with bot
 above the chatter thresholds (steer 0.05 deg, torque 5 N m, forces 5 N m / r, demand 50 N /
 50 N m), and per window the period-2 amplitude ``rms(x_k - (x_(k-1) + x_(k+1)) / 2)`` and
 the reversals of the commands. The logging wraps ``Controller.step`` and
-``Actuation.commands`` of this process only (diagnostic tool).
+``Actuation.commands`` of this process only, with ``Actuation.step`` taking the
+method-by-method path (``ActuationReference.step``, equal to the one-call kernel) so that
+``commands`` is called (diagnostic tool).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+import ecu._actuation_kernel as kernel
 import ecu.actuation as actuation
 import ecu.calibration as calibration
 import ecu.controller as controller
@@ -69,16 +72,20 @@ def _instrument() -> None:
                           wheel_speed, last_cmd)
         _rec("tq_24", tq)
         _rec("st_24", st)
+        state, flags = self._state, self._flags
         # the two-degree-of-freedom target eq. (24) aimed at (r_s + q), or the input as is
-        _rec("st_split", self._split_state.sum(axis=1) if self._split_started
+        s0 = kernel.S_SPLIT_S
+        _rec("st_split", state[s0] + state[s0 + 1] if flags[kernel.F_SPLIT_S]
              else steer_act_rad)
-        _rec("s_o", self._est[1].copy() if self._flags[0] else steer_meas)
+        _rec("s_o", state[kernel.S_EST_S].copy() if flags[kernel.F_EST] else steer_meas)
         # the same for the torque targets (after the slip limiter)
-        _rec("tq_split", self._split_t_state.sum(axis=1) if self._split_t_started else slip)
+        t0 = kernel.S_SPLIT_T
+        _rec("tq_split", state[t0] + state[t0 + 1] if flags[kernel.F_SPLIT_T] else slip)
         return tq, st
 
     controller.Controller.step = logged_step
     actuation.Actuation.commands = logged_commands
+    actuation.Actuation.step = actuation.ActuationReference.step  # type: ignore[method-assign]
 
 
 def _override(fields: dict[str, float]) -> None:
