@@ -573,6 +573,7 @@ class ActuationReference:
 
 
 _F64 = np.dtype(np.float64)
+_FLOATS = (float, np.float64)  # scalars the kernels take as float64, as they are
 
 
 def _is_c4(x: object) -> bool:
@@ -722,7 +723,7 @@ class Actuation(ActuationReference):
     ) -> tuple[list[float], list[float]]:
         """``ActuationReference.steer_targets``, compiled (wheel-centre speeds by
         CPython's own hypot, ``_actuation_kernel.py_hypot``)."""
-        if not (type(vx) is float and type(vy) is float and type(yaw_rate) is float):
+        if not (type(vx) in _FLOATS and type(vy) in _FLOATS and type(yaw_rate) in _FLOATS):
             return super().steer_targets(alpha, vx, vy, yaw_rate, travel_m)
         out = np.empty((2, 4))
         actuation_steer_targets(_as_c4(alpha), vx, vy, yaw_rate, _as_c4(travel_m),
@@ -781,9 +782,9 @@ class Actuation(ActuationReference):
         else:
             last_t, last_s = last_cmd.torque_nm, last_cmd.steer_rad
         if not (self._tire is not None and type(f) is np.ndarray and f.shape == (8,)
-                and f.dtype == _F64 and f.flags.c_contiguous and type(accel_x_mps2) is float
-                and type(mu) is float and type(vx) is float and type(vy) is float
-                and type(yaw_rate) is float and _is_c4(fz_hat) and _is_c4(travel_m)
+                and f.dtype == _F64 and f.flags.c_contiguous and type(accel_x_mps2) in _FLOATS
+                and type(mu) in _FLOATS and type(vx) in _FLOATS and type(vy) in _FLOATS
+                and type(yaw_rate) in _FLOATS and _is_c4(fz_hat) and _is_c4(travel_m)
                 and _is_c4(torque_meas_nm) and _is_c4(steer_meas_rad) and _is_c4(ws)
                 and _is_c4(last_t) and _is_c4(last_s)):
             return super().step(f, accel_x_mps2, fz_hat, mu, vx, vy, yaw_rate, travel_m,

@@ -99,8 +99,8 @@ def _calibration(o: dict) -> Calibration:
 def _period(rng: np.random.Generator, k: int, last: Commands) -> tuple:
     """One period's inputs: forces to 1.3 mu Fz (the inverse tire's cap), loads, speeds
     (some below V_MIN), wheel speeds near standstill (regenerative limit faded) or at
-    slip ratios on both sides of the limiter's range, now and then NaN forces, no wheel
-    speed or no last command."""
+    slip ratios on both sides of the limiter's range, now and then NaN forces, numpy
+    scalars, no wheel speed or no last command."""
     f = rng.normal(0.0, 2500.0, 8)
     if k % 23 == 11:
         f[rng.integers(8)] = math.nan
@@ -114,6 +114,8 @@ def _period(rng: np.random.Generator, k: int, last: Commands) -> tuple:
     ws = np.where(rng.random(4) < 0.3, rng.uniform(-3.0, 3.0, 4),
                   vx / CAL.wheel_radius_m * (1.0 + rng.uniform(-0.6, 0.6, 4)))
     accel = float(rng.normal(0.0, 4.0))
+    if k % 4 == 1:  # numpy scalars, as a numpy expression upstream would give them
+        accel, mu, vx, vy, yaw = map(np.float64, (accel, mu, vx, vy, yaw))
     return (f, accel, fz, mu, vx, vy, yaw, travel, t_meas, s_meas,
             ws if k % 7 else None, last if k % 5 else None)
 
@@ -240,3 +242,20 @@ def test_controller_with_the_readable_layer_gives_the_same_run(opts: Options) ->
         assert d.errors == w.errors
         plant.command(torque_nm=out.commands.torque_nm, steer_rad=out.commands.steer_rad)
         plant.advance(0.01)
+
+
+def test_arrays_and_float_scalars_take_the_one_call_path(monkeypatch: pytest.MonkeyPatch
+                                                         ) -> None:
+    """The controller's inputs (float64 (4,) arrays, float or numpy scalars) never reach
+    the method-by-method fallback, so the tests above do compare the kernel."""
+    act = Actuation(CAL)
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("fallback taken")
+
+    monkeypatch.setattr(ActuationReference, "step", refuse)
+    rng = np.random.default_rng(5)
+    last = Commands()
+    for k in range(8):
+        tq, st_, *_ = act.step(*_period(rng, k, last))
+        last = Commands(torque_nm=np.nan_to_num(tq), steer_rad=np.nan_to_num(st_))
