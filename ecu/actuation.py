@@ -108,7 +108,8 @@ class ActuationReference:
     """Turns the allocated tire forces f (8,) into torque and actuator-angle commands.
 
     Readable, plain Python: the oracle of :class:`Actuation`, which compiles the per-period
-    work of ``commands`` and ``commit`` (the same arithmetic in the same order)."""
+    work (``step`` in one call, ``commit`` in another; the same arithmetic in the same
+    order)."""
 
     def __init__(
         self,
