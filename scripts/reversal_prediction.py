@@ -1,19 +1,22 @@
 """The steering reversal rule judged against a predicted target: one lockstep run per maneuver.
 
-    .venv/bin/python scripts/reversal_prediction.py --predict mean|quadratic|reference
+    .venv/bin/python scripts/reversal_prediction.py --predict mean|quadratic|quadratic-all
         [--runs dlc,slalom,...] [--set reference_smoothing_s=0.2]
 
 The lower layer's reversal rule (docs/control.md, item 16) holds a steering command that
 would turn back unless turning back brings the declared actuator model closer to the
 target over N periods, the target extrapolated at its mean rate over the last N periods
-(``mean``: the shipped rule, re-implemented here in Python; it reproduces the shipped
-figures). ``quadratic`` extrapolates it with the rate and acceleration of a least-squares
-quadratic through the last N + 1 targets instead, so a target that keeps its direction
-but changes its rate is predicted as such. The rule's simulation is the same. The
-script replaces ``ecu.actuation.keep_directions`` in this process only (diagnostic
-tool), runs each maneuver in lockstep (realistic sensors, ``hardware``, shipped
-calibration, or the default one with ``--set`` keys replaced) and prints the worst
-chatter (worst torque / worst steer), max lateral error and cones.
+(``mean``: the shipped rule; it reproduces the shipped figures). ``quadratic``
+extrapolates it with the rate and acceleration of a least-squares quadratic through the
+last N + 1 targets instead, so a target that keeps its direction but changes its rate is
+predicted as such (``quadratic-all``: also for the torque rule, which
+``--set compensation_torque_reversal_periods=6`` switches on). The rule's simulation is
+the same. The script builds the controller with the readable lower layer
+(``ActuationReference``, equal to the compiled one bit for bit) with the prediction
+replaced, in this process only (diagnostic tool), runs each maneuver in lockstep
+(realistic sensors, ``hardware``, shipped calibration, or the default one with ``--set``
+keys replaced) and prints the worst chatter (worst torque / worst steer), max lateral
+error and cones.
 """
 
 from __future__ import annotations
@@ -25,8 +28,8 @@ from pathlib import Path
 import numpy as np
 from chatter_runs import calibration_with
 
-import ecu.actuation as actuation
-from ecu._actuation_kernel import _horizon_cost
+import ecu.controller as controller
+from ecu.actuation import ActuationReference
 from sil.rig.config import RunConfig
 from sil.rig.run import run
 
@@ -48,55 +51,69 @@ DEFAULT = ("dlc", "slalom", "step-yaw", "dlc-gentle", "circle", "step-yaw-st", "
 STATS = {"calls": 0, "held": 0}
 
 
-def _horizon_cost_quadratic(u0: float, x0: float, aims: np.ndarray, n: int, r_i: float,
-                            torque: bool, params: np.ndarray) -> float:
-    """``_horizon_cost`` against t_j = t0 + j v + j^2 a / 2, v and a of the least-squares
-    quadratic through the held targets (oldest first), evaluated at the newest."""
-    m = aims.shape[0]
-    t0 = float(aims[-1])
+def _fit(aims: list[list[float]], i: int) -> tuple[float, float, float]:
+    """Newest target, rate and acceleration of wheel i's held targets (oldest first):
+    the least-squares quadratic through them, evaluated at the newest (fewer than three
+    targets: the mean rate, no acceleration)."""
+    col = np.array([row[i] for row in aims], dtype=float)
+    m = col.size
     if m < 3:
-        v = float(aims[-1] - aims[0]) / max(m - 1, 1)
-        return float(_horizon_cost(u0, x0, t0, v, n, r_i, torque, params))
-    k = np.arange(m, dtype=float) - (m - 1)  # 0 at the newest
-    c2, c1, c0 = np.polyfit(k, aims, 2)
-    t0, v, a = c0, c1, 2.0 * c2
-    # the layer's own simulation (ecu._actuation_kernel._horizon_cost) with the curved target
-    from ecu._actuation_kernel import _policy, _predict
-    x = _predict(x0, u0, r_i, torque, params)
-    cost = (x - t0) ** 2
-    prev = u0
-    for j in range(1, n):
-        t = t0 + j * v + 0.5 * j * j * a
-        u = _policy(x, t, prev, r_i, torque, params)
-        x = _predict(x, u, r_i, torque, params)
-        cost += (x - t) ** 2
-        prev = u
-    return float(cost)
+        return float(col[-1]), (float(col[-1] - col[0]) / (m - 1) if m > 1 else 0.0), 0.0
+    c2, c1, c0 = np.polyfit(np.arange(m, dtype=float) - (m - 1), col, 2)
+    return float(c0), float(c1), float(2.0 * c2)
 
 
-def _keep_directions(mode: str):  # type: ignore[no-untyped-def]
-    def keep(cmd, last, step, est, aims, n_aims, horizon, regen, torque, params):  # type: ignore[no-untyped-def]
-        m = n_aims - 1
-        for i in range(4):
-            u = cmd[i]
-            prev = last[i]
-            if not ((u - prev) * step[i] < 0.0):
-                continue
+def _layer(mode: str) -> type[ActuationReference]:
+    """The readable lower layer (bit-identical to the compiled one) with the reversal
+    rule's target prediction replaced: the rule's own simulation (``*_policy``,
+    ``predict_*``) against t_j = t_0 + j v + j^2 a / 2."""
+
+    class Predicted(ActuationReference):
+        _fitted: tuple[float, float, float] | None = None
+
+        def aim_rate(self, aims: list[list[float]], i: int) -> float:  # type: ignore[override]
             STATS["calls"] += 1
-            if mode == "quadratic-all" or (mode == "quadratic" and not torque):
-                turn = _horizon_cost_quadratic(u, est[i], aims[:n_aims, i], horizon, regen[i],
-                                               torque, params)
-                hold = _horizon_cost_quadratic(prev, est[i], aims[:n_aims, i], horizon,
-                                               regen[i], torque, params)
-            else:
-                aim = aims[m, i]
-                v = (aims[m, i] - aims[0, i]) / m if m > 0 else 0.0
-                turn = _horizon_cost(u, est[i], aim, v, horizon, regen[i], torque, params)
-                hold = _horizon_cost(prev, est[i], aim, v, horizon, regen[i], torque, params)
-            if not turn < hold:
-                cmd[i] = prev
-                STATS["held"] += 1
-    return keep
+            torque = aims is getattr(self, "_aims_t", None)
+            curved = mode == "quadratic-all" or (mode == "quadratic" and not torque)
+            self._fitted = _fit(aims, i) if curved else None
+            return ActuationReference.aim_rate(aims, i)
+
+        def _cost(self, u0: float, x0: float, n: int, policy, predict) -> float:  # type: ignore[no-untyped-def]
+            assert self._fitted is not None
+            t0, v, a = self._fitted
+            x = predict(x0, u0)
+            cost = (x - t0) ** 2
+            prev = u0
+            for j in range(1, n):
+                tj = t0 + j * v + 0.5 * j * j * a
+                u = policy(x, tj, prev)
+                x = predict(x, u)
+                cost += (x - tj) ** 2
+                prev = u
+            return cost
+
+        def steer_horizon_cost(self, u0: float, x0: float, t0: float, v: float,
+                               n: int) -> float:
+            if self._fitted is None:
+                return super().steer_horizon_cost(u0, x0, t0, v, n)
+            return self._cost(u0, x0, n, self.steer_policy, self.predict_steer)
+
+        def torque_horizon_cost(self, u0: float, x0: float, t0: float, v: float, n: int,
+                                regen_nm: float) -> float:
+            if self._fitted is None:
+                return super().torque_horizon_cost(u0, x0, t0, v, n, regen_nm)
+            return self._cost(u0, x0, n,
+                              lambda x, tj, prev: self.torque_policy(x, tj, prev, regen_nm),
+                              lambda x, u: self.predict_torque(x, u, regen_nm))
+
+        @staticmethod
+        def keeps_direction(u: float, prev: float, step: float, cost_turn: float,
+                            cost_hold: float) -> bool:
+            held = ActuationReference.keeps_direction(u, prev, step, cost_turn, cost_hold)
+            STATS["held"] += int(held)
+            return held
+
+    return Predicted
 
 
 def main() -> None:
@@ -109,7 +126,7 @@ def main() -> None:
     a = ap.parse_args()
     tmp = tempfile.TemporaryDirectory()
     cal = str(calibration_with(a.set, Path(tmp.name) / "calibration.toml")) if a.set else ""
-    actuation.keep_directions = _keep_directions(a.predict)  # type: ignore[attr-defined]
+    controller.Actuation = _layer(a.predict)  # type: ignore[misc]
     cells = []
     for name in a.runs.split(","):
         STATS["calls"] = STATS["held"] = 0
