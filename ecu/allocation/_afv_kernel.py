@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..tire import brush_u
+from ..tire import KAPPA_FLOOR
 from .afv_constants import (
     AREA_MIN,
     EDGE_PRESAMPLES,
@@ -26,12 +26,17 @@ from .afv_constants import (
     TURN_REL,
 )
 
+# slip angle of columns 0..15: 1 a_hi, -1 a_lo, 0 the window's point nearest 0 (A1..A8, then
+# the four samples on the edge alpha = a_hi and the four on alpha = a_lo)
+_ALPHA_OF_COLUMN = np.array([1, 1, 0, -1, -1, -1, 0, 1, 1, 1, 1, 1, -1, -1, -1, -1])
+
 
 @njit(cache=True)
-def _sat_kappa(alpha: float, kc: float, klo: float, khi: float, mu: float, cs: float,
+def _sat_kappa(t: float, kc: float, klo: float, khi: float, mu: float, cs: float,
                ca: float) -> float:
+    """Table II's kappa_new of the corner (alpha, kc), t = tan(alpha) (``afv``'s
+    ``_saturation_kappa`` per element)."""
     sx = kc / (1.0 + kc)
-    t = math.tan(alpha)
     c2t2 = ca * ca * t * t
     gam2 = (cs * sx) ** 2 + c2t2 * (1.0 - sx) ** 2
     if gam2 <= 9.0 * mu * mu:
@@ -63,17 +68,29 @@ def _sat_kappa(alpha: float, kc: float, klo: float, khi: float, mu: float, cs: f
 
 
 @njit(cache=True)
-def _edge_params(k0: float, k1: float, a0: float, a1: float, mu: float, cs: float, ca: float,
-                 ex: np.ndarray, ey: np.ndarray, seg: np.ndarray, turn: np.ndarray,
+def _brush_u_tan(kappa: float, tan_alpha: float, mu: float, cs_per_fz: float,
+                 ca_per_fz: float) -> tuple[float, float]:
+    """``ecu.tire.brush_u`` with tan(alpha) given: the same arithmetic, for the many points
+    that share a slip angle (tan is the costliest operation of the polygon)."""
+    one = 1.0 + max(kappa, KAPPA_FLOOR)
+    gx = cs_per_fz * (one - 1.0) / one
+    gy = ca_per_fz * tan_alpha / one
+    g = math.sqrt(gx * gx + gy * gy) / (3.0 * mu)
+    if g <= 1e-12:
+        return gx / mu, -gy / mu
+    gc = min(g, 1.0)
+    util = 1.0 - (1.0 - gc) ** 3
+    k = util / (3.0 * mu * g)
+    return k * gx, -k * gy
+
+
+@njit(cache=True)
+def _edge_params(ex: np.ndarray, ey: np.ndarray, seg: np.ndarray, turn: np.ndarray,
                  out: np.ndarray) -> None:
-    """out[0:4] = edge parameters of the four samples on the edge (k0, a0) -> (k1, a1): equal
-    parts of arc length / total + turning angle / total of the force polyline through
-    EDGE_PRESAMPLES + 1 equally spaced slip points (same arithmetic as
-    ``afv.edge_sample_params``)."""
+    """out[0:4] = edge parameters of the four samples on an edge whose force polyline through
+    EDGE_PRESAMPLES + 1 equally spaced slip points is ex, ey: equal parts of arc length /
+    total + turning angle / total (same arithmetic as ``afv.edge_sample_params``)."""
     m = EDGE_PRESAMPLES
-    for j in range(m + 1):
-        t = j / m
-        ex[j], ey[j] = brush_u(k0 + t * (k1 - k0), a0 + t * (a1 - a0), mu, cs, ca)
     total_len = 0.0
     for j in range(m):
         dx = ex[j + 1] - ex[j]
@@ -157,6 +174,7 @@ def afv_kernel(
     edge_y = np.empty(EDGE_PRESAMPLES + 1)
     seg = np.empty(EDGE_PRESAMPLES)
     turn = np.empty(EDGE_PRESAMPLES)
+    edge_tan = np.empty(EDGE_PRESAMPLES + 1)
     ts = np.empty(4)
     for w in range(4):
         # torque window, eqs. (27)-(29)
@@ -186,44 +204,64 @@ def afv_kernel(
         krange[w, 1] = k_hi
         arange_[w, 0] = a_lo
         arange_[w, 1] = a_hi
-        # Table II: A1..A8 in columns 0..7
+        # Table II: A1..A8 in columns 0..7 (tan of each distinct slip angle once)
         k0 = min(max(0.0, k_lo), k_hi)
         a0 = min(max(0.0, a_lo), a_hi)
+        tan_hi = math.tan(a_hi)
+        tan_lo = math.tan(a_lo)
         alp[w, 0] = a_hi
         kap[w, 0] = k0
         alp[w, 1] = a_hi
-        kap[w, 1] = _sat_kappa(a_hi, k_hi, k_lo, k_hi, mu, cs, ca)
+        kap[w, 1] = _sat_kappa(tan_hi, k_hi, k_lo, k_hi, mu, cs, ca)
         alp[w, 2] = a0
         kap[w, 2] = k_hi
         alp[w, 3] = a_lo
-        kap[w, 3] = _sat_kappa(a_lo, k_hi, k_lo, k_hi, mu, cs, ca)
+        kap[w, 3] = _sat_kappa(tan_lo, k_hi, k_lo, k_hi, mu, cs, ca)
         alp[w, 4] = a_lo
         kap[w, 4] = k0
         alp[w, 5] = a_lo
-        kap[w, 5] = _sat_kappa(a_lo, k_lo, k_lo, k_hi, mu, cs, ca)
+        kap[w, 5] = _sat_kappa(tan_lo, k_lo, k_lo, k_hi, mu, cs, ca)
         alp[w, 6] = a0
         kap[w, 6] = k_lo
         alp[w, 7] = a_hi
-        kap[w, 7] = _sat_kappa(a_hi, k_lo, k_lo, k_hi, mu, cs, ca)
-        # edge samples, columns 8..23: four per edge, spread along its force-space image
-        _edge_params(k_lo, k_hi, a_hi, a_hi, mu, cs, ca, edge_x, edge_y, seg, turn, ts)
-        for q in range(4):
-            alp[w, 8 + q] = a_hi
-            kap[w, 8 + q] = k_lo + ts[q] * (k_hi - k_lo)
-        _edge_params(k_lo, k_hi, a_lo, a_lo, mu, cs, ca, edge_x, edge_y, seg, turn, ts)
-        for q in range(4):
-            alp[w, 12 + q] = a_lo
-            kap[w, 12 + q] = k_lo + ts[q] * (k_hi - k_lo)
-        _edge_params(k_hi, k_hi, a_lo, a_hi, mu, cs, ca, edge_x, edge_y, seg, turn, ts)
-        for q in range(4):
-            alp[w, 16 + q] = a_lo + ts[q] * (a_hi - a_lo)
-            kap[w, 16 + q] = k_hi
-        _edge_params(k_lo, k_lo, a_lo, a_hi, mu, cs, ca, edge_x, edge_y, seg, turn, ts)
-        for q in range(4):
-            alp[w, 20 + q] = a_lo + ts[q] * (a_hi - a_lo)
-            kap[w, 20 + q] = k_lo
+        kap[w, 7] = _sat_kappa(tan_hi, k_lo, k_lo, k_hi, mu, cs, ca)
+        # edge samples, columns 8..23: four per edge, spread along its force-space image.
+        # The presample t_j of the edge (k0, a0) -> (k1, a1) is the slip point
+        # (k0 + t_j (k1 - k0), a0 + t_j (a1 - a0)); on an edge along kappa that slip angle is
+        # a0 + 0 (a0 - a0) for every t_j (a0 + 0.0, or NaN from a non-finite a0), and the
+        # two edges along alpha share their slip angles.
+        dk = k_hi - k_lo
+        da = a_hi - a_lo
+        for e in range(2):
+            ae = a_hi if e == 0 else a_lo
+            tan_e = math.tan(ae + 0.0 * (ae - ae))
+            for j in range(EDGE_PRESAMPLES + 1):
+                t = j / EDGE_PRESAMPLES
+                edge_x[j], edge_y[j] = _brush_u_tan(k_lo + t * dk, tan_e, mu, cs, ca)
+            _edge_params(edge_x, edge_y, seg, turn, ts)
+            for q in range(4):
+                alp[w, 8 + 4 * e + q] = ae
+                kap[w, 8 + 4 * e + q] = k_lo + ts[q] * dk
+        for j in range(EDGE_PRESAMPLES + 1):
+            edge_tan[j] = math.tan(a_lo + (j / EDGE_PRESAMPLES) * da)
+        for e in range(2):
+            ke = k_hi if e == 0 else k_lo
+            kc = ke + 0.0 * (ke - ke)
+            for j in range(EDGE_PRESAMPLES + 1):
+                edge_x[j], edge_y[j] = _brush_u_tan(kc, edge_tan[j], mu, cs, ca)
+            _edge_params(edge_x, edge_y, seg, turn, ts)
+            for q in range(4):
+                alp[w, 16 + 4 * e + q] = a_lo + ts[q] * da
+                kap[w, 16 + 4 * e + q] = ke
+        # the brush forces of the 24 slip points (columns 0..15 share three slip angles)
+        tan_0 = math.tan(a0)
         for j in range(N_POINTS):
-            px[j], py[j] = brush_u(kap[w, j], alp[w, j], mu, cs, ca)
+            if j < 16:
+                c = _ALPHA_OF_COLUMN[j]
+                ta = tan_hi if c == 1 else tan_lo if c == -1 else tan_0
+            else:
+                ta = math.tan(alp[w, j])
+            px[j], py[j] = _brush_u_tan(kap[w, j], ta, mu, cs, ca)
         # merge near-duplicates (afv.merge_near_duplicates): keep a point unless it lies
         # within MERGE_REL x extent (max-norm) of an earlier kept one
         xmin = xmax = px[0]

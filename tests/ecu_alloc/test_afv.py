@@ -151,3 +151,27 @@ def test_compiled_kernel_equals_the_numpy_reference() -> None:
         assert np.allclose(a.offsets, b.offsets, atol=1e-9)
         assert np.allclose(a.polygons(), b.polygons(), atol=1e-12)
         assert np.array_equal(a.degenerate, b.degenerate)
+
+
+def test_kernel_vertices_are_exactly_the_brush_forces_of_its_slip_points() -> None:
+    """Oracle: the scalar brush model ``ecu.tire.brush_u`` (tan of the slip angle taken per
+    call): each vertex of a non-degenerate polygon is, bit for bit, the brush force of one of
+    the 24 slip points the kernel reports (the kernel takes each distinct tan only once)."""
+    from ecu.tire import brush_u
+
+    rng = np.random.default_rng(5)
+    afv = AfvConstraint(CAL)
+    checked = 0
+    for _ in range(100):
+        _, _, fz, mu, _, ci = random_inputs(rng)
+        afv.prepare(fz, mu, ci)
+        kap, alp = afv._kappa, afv._alpha
+        for w in range(4):
+            if afv.degenerate[w]:
+                continue
+            forces = {brush_u(float(k), float(a), mu, CS, CA)
+                      for k, a in zip(kap[w], alp[w], strict=True)}
+            for v in afv.polygons()[w]:
+                assert (float(v[0]), float(v[1])) in forces
+            checked += 1
+    assert checked > 300
