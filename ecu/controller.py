@@ -400,7 +400,7 @@ class Controller:
             st_cmd = np.where(np.isfinite(st_cmd), st_cmd, self._last_cmd.steer_rad)
         t5 = clock()
 
-        cmds = self.limiter.apply(Commands(torque_nm=tq_cmd, steer_rad=st_cmd))
+        cmds = self.limiter.apply(tq_cmd, st_cmd)
         act.commit(cmds.torque_nm, cmds.steer_rad)
         t6 = clock()
 

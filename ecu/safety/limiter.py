@@ -12,7 +12,14 @@ Non-finite inputs (NaN, +-inf) never reach the output:
   invalid request is no request; 0 Nm is the actuator's safe value);
 - steering: a non-finite demand holds the previous angle (a moving car must not have its
   wheels driven toward straight ahead by a fault).
-The same two rules are the safe state, ``safe_output()``.
+The same two rules are the safe state, ``safe_output()``. A None element converts to NaN
+(numpy's float conversion) and follows the same rules; a missing argument (None) or an
+argument without four elements raises ValueError.
+
+``apply`` runs the rules for the eight values in one compiled call
+(``ecu.safety._limiter_kernel``, the same integer arithmetic); ``apply_reference`` is the
+readable form, one ``dbc.limits`` helper call per rule, and the test suite holds the two
+equal at every raw boundary and on property-generated inputs.
 
 Initial state and ``reset()`` with no arguments: all references 0 (straight ahead, no
 torque). ``reset(torque_nm, steer_rad)`` re-anchors on the measured actuator state; a
@@ -28,6 +35,7 @@ import numpy as np
 
 from dbc import limits
 from dbc.types import Commands
+from ecu.safety._limiter_kernel import limit_step
 
 ArrayLike4 = Sequence[float] | np.ndarray
 
@@ -38,24 +46,71 @@ def _clamp(x: int, lo: int, hi: int) -> int:
 
 _F64 = np.dtype(np.float64)
 _DEG2RAD = math.pi / 180.0  # math.radians' factor: radians(x) == x * _DEG2RAD, bit for bit
+_RAD2DEG = 180.0 / math.pi  # math.degrees' factor: degrees(x) == x * _RAD2DEG, bit for bit
+_TORQUE_CLIP_NM = 1e9  # pre-clamps, so that rounding cannot overflow (any value beyond the
+_STEER_CLIP_RAD = 1e3  # limit gives the same result: the output is clamped to max later)
+
+# the limits and scaling as the compiled step takes them (``_limiter_kernel``)
+_KERNEL_INTS = np.array([limits.TORQUE_MAX_RAW, limits.TORQUE_RATE_RAW, limits.STEER_MAX_RAW,
+                         limits.STEER_RATE_RAW], dtype=np.int64)
+_KERNEL_FLOATS = np.array([limits.TORQUE_LSB_NM, limits.STEER_LSB_DEG, _RAD2DEG, _DEG2RAD,
+                           _TORQUE_CLIP_NM, _STEER_CLIP_RAD])
 
 
-def _as4(values: ArrayLike4, what: str) -> list[float]:
-    if type(values) is np.ndarray and values.shape == (4,) and values.dtype == _F64:
-        return values.tolist()
+def _as4(values: ArrayLike4, what: str) -> np.ndarray:
+    """values as a contiguous float64 (4,) array (values itself when it already is one)."""
+    if (type(values) is np.ndarray and values.shape == (4,) and values.dtype == _F64
+            and values.flags.c_contiguous):
+        return values
     arr = np.asarray(values, dtype=float).reshape(-1)
     if arr.shape != (4,):
         raise ValueError(f"{what} must have 4 elements (FL, FR, RL, RR), got {arr.shape}")
-    return arr.tolist()  # Python floats, as float(v) per element gives
+    return np.ascontiguousarray(arr)
+
+
+def _demands(
+    torque_nm: ArrayLike4 | Commands, steer_rad: ArrayLike4 | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The two demand arrays of ``apply(torque_nm, steer_rad)`` or ``apply(Commands(...))``."""
+    if isinstance(torque_nm, Commands):
+        torque_nm, steer_rad = torque_nm.torque_nm, torque_nm.steer_rad
+    if steer_rad is None:
+        raise ValueError("steer_rad is required")
+    return _as4(torque_nm, "torque_nm"), _as4(steer_rad, "steer_rad")
 
 
 class Limiter:
-    """Stateful saturation + rate limiter for the eight actuator demands (raw units)."""
+    """Stateful saturation + rate limiter for the eight actuator demands (raw units).
+
+    The state is the eight raw references (the last output), ``torque_raw`` and
+    ``steer_raw``. The commands returned by ``apply`` and ``safe_output`` are also what
+    ``output`` returns until the next step: read them, do not modify them.
+    """
 
     def __init__(self) -> None:
-        self.torque_raw: list[int] = [0, 0, 0, 0]
-        self.steer_raw: list[int] = [0, 0, 0, 0]
+        self._raw = np.zeros(8, dtype=np.int64)  # torque FL..RR, then steering FL..RR
         self.non_finite_inputs = 0  # count of non-finite demand elements seen
+        self._out = self._commands()
+
+    @property
+    def torque_raw(self) -> list[int]:
+        """The raw torque references (FL, FR, RL, RR), as Python ints."""
+        return self._raw[:4].tolist()
+
+    @torque_raw.setter
+    def torque_raw(self, values: Sequence[int]) -> None:
+        self._raw[:4] = values
+        self._out = self._commands()
+
+    @property
+    def steer_raw(self) -> list[int]:
+        """The raw steering references (FL, FR, RL, RR), as Python ints."""
+        return self._raw[4:].tolist()
+
+    @steer_raw.setter
+    def steer_raw(self, values: Sequence[int]) -> None:
+        self._raw[4:] = values
+        self._out = self._commands()
 
     # --- raw-unit helpers (the codec's conversion, see dbc.limits) ----------------------
     @staticmethod
@@ -64,7 +119,7 @@ class Limiter:
             return None
         # pre-clamp far-out values so rounding cannot overflow; 2 x max cannot change the
         # final result because the output is clamped to max afterwards
-        v = max(-1e9, min(1e9, v))
+        v = max(-_TORQUE_CLIP_NM, min(_TORQUE_CLIP_NM, v))
         bound = 2 * limits.TORQUE_MAX_RAW
         return _clamp(limits.torque_nm_to_raw(v), -bound, bound)
 
@@ -72,7 +127,7 @@ class Limiter:
     def _steer_target(v: float) -> int | None:
         if not math.isfinite(v):
             return None
-        v = max(-1e3, min(1e3, v))
+        v = max(-_STEER_CLIP_RAD, min(_STEER_CLIP_RAD, v))
         bound = 2 * limits.STEER_MAX_RAW
         return _clamp(limits.steer_rad_to_raw(v), -bound, bound)
 
@@ -81,12 +136,11 @@ class Limiter:
         return _clamp(_clamp(target, prev - rate_raw, prev + rate_raw), -max_raw, max_raw)
 
     def _commands(self) -> Commands:
-        # limits.torque_raw_to_nm / steer_raw_to_rad, element by element: raw * LSB and
-        # radians(raw * LSB) (the test suite checks every raw value in range against them)
-        t_lsb, s_lsb = limits.TORQUE_LSB_NM, limits.STEER_LSB_DEG
+        """The SI commands of the raw references (``dbc.limits``' conversions)."""
+        t2nm, s2rad = limits.torque_raw_to_nm, limits.steer_raw_to_rad
         return Commands(
-            torque_nm=np.array([r * t_lsb for r in self.torque_raw]),
-            steer_rad=np.array([r * s_lsb * _DEG2RAD for r in self.steer_raw]),
+            torque_nm=np.array([t2nm(r) for r in self.torque_raw]),
+            steer_rad=np.array([s2rad(r) for r in self.steer_raw]),
         )
 
     def apply(
@@ -94,81 +148,44 @@ class Limiter:
     ) -> Commands:
         """Limit one period's demands; returns the commands to encode (SI, bus-exact).
 
-        Accepts ``apply(torque_nm, steer_rad)`` or ``apply(Commands(...))``.
+        Accepts ``apply(torque_nm, steer_rad)`` or ``apply(Commands(...))``. The rules of
+        ``apply_reference`` in one compiled call (tested equal).
         """
-        if isinstance(torque_nm, Commands):
-            commands = torque_nm
-            torque_nm, steer_rad = commands.torque_nm, commands.steer_rad
-        if steer_rad is None:
-            raise ValueError("steer_rad is required")
-        tq = _as4(torque_nm, "torque_nm")
-        st = _as4(steer_rad, "steer_rad")
-        tmax, trate = limits.TORQUE_MAX_RAW, limits.TORQUE_RATE_RAW
-        smax, srate = limits.STEER_MAX_RAW, limits.STEER_RATE_RAW
-        t_bound, s_bound = 2 * tmax, 2 * smax
-        t2raw, s2raw = limits.torque_nm_to_raw, limits.steer_rad_to_raw
-        isfinite = math.isfinite
-        torque_raw, steer_raw = self.torque_raw, self.steer_raw
-        # _torque_target / _steer_target and _step, written out per wheel
-        for i in range(4):
-            v = tq[i]
-            if isfinite(v):
-                t = t2raw(-1e9 if v < -1e9 else 1e9 if v > 1e9 else v)
-                t = -t_bound if t < -t_bound else t_bound if t > t_bound else t
-            else:
-                self.non_finite_inputs += 1
-                t = 0  # ramp toward 0 at the rate limit
-            p = torque_raw[i]
-            t = p - trate if t < p - trate else p + trate if t > p + trate else t
-            torque_raw[i] = -tmax if t < -tmax else tmax if t > tmax else t
-            v = st[i]
-            p = steer_raw[i]
-            if isfinite(v):
-                r = s2raw(-1e3 if v < -1e3 else 1e3 if v > 1e3 else v)
-                r = -s_bound if r < -s_bound else s_bound if r > s_bound else r
-            else:
-                self.non_finite_inputs += 1
-                r = p  # hold
-            r = p - srate if r < p - srate else p + srate if r > p + srate else r
-            steer_raw[i] = -smax if r < -smax else smax if r > smax else r
-        return self._commands()
+        tq, st = _demands(torque_nm, steer_rad)
+        out = Commands(torque_nm=np.empty(4), steer_rad=np.empty(4))
+        self.non_finite_inputs += limit_step(tq, st, self._raw, _KERNEL_INTS, _KERNEL_FLOATS,
+                                             out.torque_nm, out.steer_rad)
+        self._out = out
+        return out
 
     def apply_reference(
         self, torque_nm: ArrayLike4 | Commands, steer_rad: ArrayLike4 | None = None
     ) -> Commands:
         """``apply`` through the helper functions, one call per rule (readable; the oracle)."""
-        if isinstance(torque_nm, Commands):
-            commands = torque_nm
-            torque_nm, steer_rad = commands.torque_nm, commands.steer_rad
-        if steer_rad is None:
-            raise ValueError("steer_rad is required")
-        tq = _as4(torque_nm, "torque_nm")
-        st = _as4(steer_rad, "steer_rad")
+        tq, st = _demands(torque_nm, steer_rad)
         tmax, trate = limits.TORQUE_MAX_RAW, limits.TORQUE_RATE_RAW
         smax, srate = limits.STEER_MAX_RAW, limits.STEER_RATE_RAW
+        torque_raw, steer_raw = self.torque_raw, self.steer_raw
         for i in range(4):
-            t = self._torque_target(tq[i])
+            t = self._torque_target(float(tq[i]))
             if t is None:
                 self.non_finite_inputs += 1
                 t = 0  # ramp toward 0 at the rate limit
-            self.torque_raw[i] = self._step(t, self.torque_raw[i], tmax, trate)
-            s = self._steer_target(st[i])
+            torque_raw[i] = self._step(t, torque_raw[i], tmax, trate)
+            s = self._steer_target(float(st[i]))
             if s is None:
                 self.non_finite_inputs += 1
-                s = self.steer_raw[i]  # hold
-            self.steer_raw[i] = self._step(s, self.steer_raw[i], smax, srate)
-        t2nm, s2rad = limits.torque_raw_to_nm, limits.steer_raw_to_rad
-        return Commands(
-            torque_nm=np.array([t2nm(r) for r in self.torque_raw]),
-            steer_rad=np.array([s2rad(r) for r in self.steer_raw]),
-        )
+                s = steer_raw[i]  # hold
+            steer_raw[i] = self._step(s, steer_raw[i], smax, srate)
+        self._raw[:4], self._raw[4:] = torque_raw, steer_raw
+        self._out = self._commands()
+        return self._out
 
     def safe_output(self) -> Commands:
         """One period of the safe state: torque toward 0 at the rate limit, steering held."""
-        trate = limits.TORQUE_RATE_RAW
-        for i in range(4):
-            self.torque_raw[i] = self._step(0, self.torque_raw[i], limits.TORQUE_MAX_RAW, trate)
-        return self._commands()
+        tmax, trate = limits.TORQUE_MAX_RAW, limits.TORQUE_RATE_RAW
+        self.torque_raw = [self._step(0, r, tmax, trate) for r in self.torque_raw]
+        return self._out
 
     def reset(
         self, torque_nm: ArrayLike4 | None = None, steer_rad: ArrayLike4 | None = None
@@ -176,17 +193,19 @@ class Limiter:
         """Re-anchor on the measured actuator state (None: that axis back to 0)."""
         tmax, smax = limits.TORQUE_MAX_RAW, limits.STEER_MAX_RAW
         if torque_nm is None:
-            self.torque_raw = [0, 0, 0, 0]
+            torque_raw = [0, 0, 0, 0]
         else:
-            t = [self._torque_target(v) for v in _as4(torque_nm, "torque_nm")]
-            self.torque_raw = [0 if r is None else _clamp(r, -tmax, tmax) for r in t]
+            t = [self._torque_target(v) for v in _as4(torque_nm, "torque_nm").tolist()]
+            torque_raw = [0 if r is None else _clamp(r, -tmax, tmax) for r in t]
         if steer_rad is None:
-            self.steer_raw = [0, 0, 0, 0]
+            steer_raw = [0, 0, 0, 0]
         else:
-            s = [self._steer_target(v) for v in _as4(steer_rad, "steer_rad")]
-            self.steer_raw = [0 if r is None else _clamp(r, -smax, smax) for r in s]
+            s = [self._steer_target(v) for v in _as4(steer_rad, "steer_rad").tolist()]
+            steer_raw = [0 if r is None else _clamp(r, -smax, smax) for r in s]
+        self._raw[:4], self._raw[4:] = torque_raw, steer_raw
+        self._out = self._commands()
 
     @property
     def output(self) -> Commands:
         """The last output (the current references), without stepping."""
-        return self._commands()
+        return self._out
