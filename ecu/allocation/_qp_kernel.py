@@ -18,6 +18,7 @@ from numba import njit
 
 from ecu.numeric import V_MIN_MPS
 
+from ._afv_kernel import afv_kernel_guarded
 from ._interior_kernel import interior_optimum
 
 
@@ -236,14 +237,20 @@ def halfplane_violation(normals: np.ndarray, offsets: np.ndarray, u: np.ndarray)
 
 
 @njit(cache=True)
-def scale_vertices(vertices: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """A new (4, K, 2) array: wheel w's scaled polygon vertices times scale[2 w] (newtons)."""
-    out = np.empty_like(vertices)
+def scale_vertices_into(vertices: np.ndarray, scale: np.ndarray, out: np.ndarray) -> None:
+    """out (4, K, 2) = wheel w's scaled polygon vertices times scale[2 w] (newtons)."""
     for w in range(vertices.shape[0]):
         s = scale[2 * w]
         for j in range(vertices.shape[1]):
             out[w, j, 0] = vertices[w, j, 0] * s
             out[w, j, 1] = vertices[w, j, 1] * s
+
+
+@njit(cache=True)
+def scale_vertices(vertices: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """A new (4, K, 2) array: wheel w's scaled polygon vertices times scale[2 w] (newtons)."""
+    out = np.empty_like(vertices)
+    scale_vertices_into(vertices, scale, out)
     return out
 
 
@@ -323,3 +330,43 @@ def cycle_qp_constraints(
     if not try_interior:
         return False
     return interior_optimum(P, v8[V8_C], G, h, L, x)
+
+
+# what :func:`cycle_afv_rows` found
+ROWS_PIQP, ROWS_INTERIOR, ROWS_ACCEPTED = 0, 1, 2
+
+
+@njit(cache=True)
+def cycle_afv_rows(
+    torque: np.ndarray, steer: np.ndarray, omega: np.ndarray, fx_prev: np.ndarray, vx: float,
+    vy: float, yaw_rate: float, dt: float, mu: float, params: np.ndarray, x_m: np.ndarray,
+    y_m: np.ndarray, kap: np.ndarray, alp: np.ndarray, normals: np.ndarray,
+    offsets: np.ndarray, vertices: np.ndarray, interior: np.ndarray, krange: np.ndarray,
+    arange_: np.ndarray, degenerate: np.ndarray, k: np.ndarray, v8: np.ndarray,
+    G: np.ndarray, h: np.ndarray, P: np.ndarray, try_interior: bool, L: np.ndarray,
+    x: np.ndarray, accept_tol: float, f: np.ndarray, polys: np.ndarray,
+) -> int:
+    """The AFV set's cycle after the objective, in one call: ``AfvConstraint.prepare``'s
+    kernel (:func:`._afv_kernel.afv_kernel_guarded`), then :func:`cycle_qp_constraints`.
+
+    Returns ROWS_PIQP when x is not the exact interior optimum (piqp must solve),
+    ROWS_INTERIOR when it is but the allocator does not accept it as it is (not finite, or
+    :func:`halfplane_violation` above accept_tol: the fallback chain decides), and
+    ROWS_ACCEPTED when it does: then f = x * scale and polys = the scaled polygon vertices
+    (:func:`scale_vertices_into`), otherwise both are left untouched. The allocator's
+    step-by-step arithmetic, in the same order."""
+    afv_kernel_guarded(torque, steer, omega, fx_prev, vx, vy, yaw_rate, dt, mu, params, x_m,
+                       y_m, kap, alp, normals, offsets, vertices, interior, krange, arange_,
+                       degenerate)
+    if not cycle_qp_constraints(normals, offsets, k, v8, G, h, P, try_interior, L, x):
+        return ROWS_PIQP
+    for j in range(8):
+        if not math.isfinite(x[j]):
+            return ROWS_INTERIOR
+    if not halfplane_violation(normals, offsets, x) <= accept_tol:
+        return ROWS_INTERIOR
+    scale = v8[V8_SCALE]
+    for j in range(8):
+        f[j] = x[j] * scale[j]
+    scale_vertices_into(vertices, scale, polys)
+    return ROWS_ACCEPTED

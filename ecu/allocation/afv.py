@@ -380,20 +380,28 @@ class AfvConstraint(ConstraintSet):
         return kap, alp
 
     # -- ConstraintSet --------------------------------------------------------------------------
-    def prepare(self, fz_hat: np.ndarray, mu: float, inputs: ConstraintInputs | None) -> None:
-        """This cycle's AFV, by the compiled kernel (same result as ``prepare_reference``)."""
+    def kernel_inputs(self, inputs: ConstraintInputs | None) -> tuple:
+        """The cycle's inputs as ``afv_kernel_guarded`` takes them, before mu: four
+        contiguous float64 (4,) arrays and four floats (the kernel replaces non-finite
+        values itself; only shape and type are fixed here)."""
         if inputs is None:
             raise ValueError("the afv constraint set needs ConstraintInputs every cycle")
         inp = inputs
-        # the kernel replaces non-finite values itself; only shape and type are fixed here
-        afv_kernel_guarded(
-            _c4(inp.torque_nm), _c4(inp.steer_rad), _c4(inp.wheel_speed_rad_s),
-            _c4(inp.fx_prev_n), float(inp.vx_mps), float(inp.vy_mps),
-            float(inp.yaw_rate_rad_s), float(inp.period_s), float(mu),
-            self._params, self.x_m, self.y_m, self._kappa, self._alpha, self.normals,
-            self.offsets, self._vertices, self.interior, self.kappa_range, self.alpha_range,
-            self.degenerate,
-        )
+        return (_c4(inp.torque_nm), _c4(inp.steer_rad), _c4(inp.wheel_speed_rad_s),
+                _c4(inp.fx_prev_n), float(inp.vx_mps), float(inp.vy_mps),
+                float(inp.yaw_rate_rad_s), float(inp.period_s))
+
+    @property
+    def kernel_arrays(self) -> tuple:
+        """The kernel's arguments after mu: constants, wheel positions and the arrays it
+        fills (slip points, half-planes, vertices, interior points, windows, flags)."""
+        return (self._params, self.x_m, self.y_m, self._kappa, self._alpha, self.normals,
+                self.offsets, self._vertices, self.interior, self.kappa_range,
+                self.alpha_range, self.degenerate)
+
+    def prepare(self, fz_hat: np.ndarray, mu: float, inputs: ConstraintInputs | None) -> None:
+        """This cycle's AFV, by the compiled kernel (same result as ``prepare_reference``)."""
+        afv_kernel_guarded(*self.kernel_inputs(inputs), float(mu), *self.kernel_arrays)
 
     def prepare_reference(
         self, fz_hat: np.ndarray, mu: float, inputs: ConstraintInputs | None

@@ -28,9 +28,12 @@ from ecu.numeric import all_finite
 
 from ._qp_kernel import (
     N_CONSTS,
+    ROWS_ACCEPTED,
+    ROWS_PIQP,
     add_move_term,
     add_null_term,
     assemble_rows,
+    cycle_afv_rows,
     cycle_qp_constraints,
     cycle_qp_objective,
     halfplane_violation,
@@ -216,6 +219,11 @@ class Allocator:
         self._identity_finalize = type(cs).finalize is ConstraintSet.finalize
         self._violation = (self._halfplane_violation
                            if type(cs).violation is ConstraintSet.violation else cs.violation)
+        # the AFV set as it is (half-plane violation, identity finalize): its polygon, rows,
+        # interior check and accepted result in one compiled call (``cycle_afv_rows``)
+        self._afv_rows = (type(cs) is AfvConstraint and self._identity_finalize
+                          and self._violation == self._halfplane_violation and not cs.iterative)
+        self._poly_shape = (4, cs.rows_per_wheel, 2)
 
     # -- helpers --------------------------------------------------------------------------
     def _assemble_constraints(self) -> None:
@@ -266,10 +274,26 @@ class Allocator:
                            self._ms, P)
         self._solved_once = True
         cs = self.constraint
-        cs.prepare(self._fz, mu, inputs)
         qp = self.qp
-        interior = cycle_qp_constraints(cs.normals, cs.offsets, self._consts, v8, G, h, P,
-                                        qp.exact_interior, qp.chol, qp.x)
+        if self._afv_rows:
+            # prepare, the rows, the interior check and (accepted) f and polygons at once
+            f = np.empty(8)
+            polys = np.empty(self._poly_shape)
+            found = cycle_afv_rows(*cs.kernel_inputs(inputs), mu, *cs.kernel_arrays,
+                                   self._consts, v8, G, h, P, qp.exact_interior, qp.chol,
+                                   qp.x, self._accept_tol, f, polys)
+            if found == ROWS_ACCEPTED:
+                t1 = time.perf_counter()
+                status, total_iter = qp.interior_solved()
+                achieved = self.M @ f
+                t2 = time.perf_counter()
+                return AllocationResult(f, status, total_iter, "none", polys,
+                                        (t1 - t0) * 1e6, (t2 - t1) * 1e6, achieved, 1)
+            interior = found != ROWS_PIQP
+        else:
+            cs.prepare(self._fz, mu, inputs)
+            interior = cycle_qp_constraints(cs.normals, cs.offsets, self._consts, v8, G, h,
+                                            P, qp.exact_interior, qp.chol, qp.x)
         scale = self._scale
         c = self._c
         t1 = time.perf_counter()

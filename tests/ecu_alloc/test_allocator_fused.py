@@ -118,3 +118,26 @@ def test_fallback_chain_bit_identical(constraint: str) -> None:
             seen.add((r.fallback, r.status))
     # solved and unsolved statuses, accepted and replaced iterates
     assert len({s for _, s in seen}) >= 2 and len({f for f, _ in seen}) >= 2, seen
+
+
+def test_interior_optimum_refused_goes_the_fallback_chain_bit_identical() -> None:
+    """An exact interior optimum the acceptance test refuses (made impossible here: a
+    negative tolerance) goes the fallback chain, alike in the fused AFV call and the
+    reference path (closed-loop lane change): solved in 0 iterations, then projected."""
+    cal = dataclasses.replace(CAL, alloc_feas_tol=-1.0)
+    man = build_dlc(speed_mps=80.0 / 3.6)
+    plant = Plant(VehicleParams.load("default"), vx0=80.0 / 3.6, actuators="hardware")
+    ctl = Controller(cal, Options())
+    lock = _Lockstep(ctl.allocator, Allocator("jd", "afv", cal))
+    for alloc in (lock.alloc, lock.twin):
+        alloc.constraint.accept_tol = -1.0
+    lock.alloc._accept_tol = -1.0  # taken from the set at construction
+    for _ in range(200):
+        out = ctl.step(plant.sensors(), man.reference)
+        plant.command(torque_nm=out.commands.torque_nm, steer_rad=out.commands.steer_rad)
+        plant.advance(0.01)
+    refused = 0
+    for k, (r, q) in enumerate(lock.results):
+        _assert_identical(r, q, k)
+        refused += r.iterations == 0 and r.fallback == "projected"
+    assert refused > 20
