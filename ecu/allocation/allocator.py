@@ -119,6 +119,20 @@ def _as_f64(x: object, n: int) -> np.ndarray | None:
 
 
 _F64 = np.dtype(np.float64)
+_ND = np.ndarray
+_STRIDE = (8,)  # a 1-D float64 array with this stride is contiguous
+
+
+def _cycle_arrays(demand: object, steer: object, fz: object, f_prev: object) -> bool:
+    """All four are contiguous float64 arrays of shapes (3,), (4,), (4,), (8,): the
+    controller's cycle, taken as they are (``_as_f64`` each, in one expression; a float64
+    dtype that is not numpy's own object takes the general conversion, same values)."""
+    return (type(demand) is _ND and type(steer) is _ND and type(fz) is _ND
+            and type(f_prev) is _ND and demand.dtype is _F64 and steer.dtype is _F64
+            and fz.dtype is _F64 and f_prev.dtype is _F64 and demand.shape == (3,)
+            and steer.shape == (4,) and fz.shape == (4,) and f_prev.shape == (8,)
+            and demand.strides == _STRIDE and steer.strides == _STRIDE
+            and fz.strides == _STRIDE and f_prev.strides == _STRIDE)
 
 
 def _finite4(x: object, default: float) -> np.ndarray:
@@ -256,11 +270,9 @@ class Allocator:
             mu = self._mu_nominal
         mu = min(max(mu, 0.05), 2.0)
         vx = float(inputs.vx_mps) if inputs is not None else 0.0
-        d_in = _as_f64(demand, 3)
-        steer_in = _as_f64(steer_rad, 4)
-        fz_in = _as_f64(fz_hat, 4)
-        fp_in = _as_f64(f_prev, 8)
-        if d_in is None or steer_in is None or fz_in is None or fp_in is None:
+        if _cycle_arrays(demand, steer_rad, fz_hat, f_prev):
+            d_in, steer_in, fz_in, fp_in = demand, steer_rad, fz_hat, f_prev
+        else:
             d_in = np.array(demand, dtype=float).reshape(3)
             steer_in = _finite4(steer_rad, 0.0)
             fz_in = _finite4(fz_hat, self._fz_min)
