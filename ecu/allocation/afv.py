@@ -69,9 +69,8 @@ _F64 = np.dtype(np.float64)
 
 
 def _c4(x: object) -> np.ndarray:
-    """x as a contiguous float64 (4,) array (x itself when it already is one; a float64
-    dtype that is not numpy's own object takes the conversion, same values)."""
-    if type(x) is np.ndarray and x.dtype is _F64 and x.shape == (4,) and x.strides == (8,):
+    """x as a contiguous float64 (4,) array (x itself when it already is one)."""
+    if type(x) is np.ndarray and x.dtype == _F64 and x.shape == (4,) and x.strides == (8,):
         return x
     return np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(4))
 

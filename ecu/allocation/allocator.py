@@ -125,11 +125,10 @@ _STRIDE = (8,)  # a 1-D float64 array with this stride is contiguous
 
 def _cycle_arrays(demand: object, steer: object, fz: object, f_prev: object) -> bool:
     """All four are contiguous float64 arrays of shapes (3,), (4,), (4,), (8,): the
-    controller's cycle, taken as they are (``_as_f64`` each, in one expression; a float64
-    dtype that is not numpy's own object takes the general conversion, same values)."""
+    controller's cycle, taken as they are (``_as_f64`` each, in one expression)."""
     return (type(demand) is _ND and type(steer) is _ND and type(fz) is _ND
-            and type(f_prev) is _ND and demand.dtype is _F64 and steer.dtype is _F64
-            and fz.dtype is _F64 and f_prev.dtype is _F64 and demand.shape == (3,)
+            and type(f_prev) is _ND and demand.dtype == _F64 and steer.dtype == _F64
+            and fz.dtype == _F64 and f_prev.dtype == _F64 and demand.shape == (3,)
             and steer.shape == (4,) and fz.shape == (4,) and f_prev.shape == (8,)
             and demand.strides == _STRIDE and steer.strides == _STRIDE
             and fz.strides == _STRIDE and f_prev.strides == _STRIDE)

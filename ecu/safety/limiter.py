@@ -58,9 +58,8 @@ _KERNEL_FLOATS = np.array([limits.TORQUE_LSB_NM, limits.STEER_LSB_DEG, _RAD2DEG,
 
 
 def _as4(values: ArrayLike4, what: str) -> np.ndarray:
-    """values as a contiguous float64 (4,) array (values itself when it already is one; a
-    float64 dtype that is not numpy's own object takes the conversion, same values)."""
-    if (type(values) is np.ndarray and values.dtype is _F64 and values.shape == (4,)
+    """values as a contiguous float64 (4,) array (values itself when it already is one)."""
+    if (type(values) is np.ndarray and values.dtype == _F64 and values.shape == (4,)
             and values.strides == (8,)):
         return values
     arr = np.asarray(values, dtype=float).reshape(-1)

@@ -141,3 +141,30 @@ def test_interior_optimum_refused_goes_the_fallback_chain_bit_identical() -> Non
         _assert_identical(r, q, k)
         refused += r.iterations == 0 and r.fallback == "projected"
     assert refused > 20
+
+
+def test_the_controllers_cycle_arrays_are_taken_as_they_are() -> None:
+    """The controller hands the allocator its cycle arrays (some made by compiled kernels,
+    whose float64 dtype is not numpy's own dtype object): the allocator takes them as they
+    are, without the general conversion."""
+    from ecu.allocation.allocator import _cycle_arrays
+
+    man = build_dlc(speed_mps=80.0 / 3.6)
+    plant = Plant(VehicleParams.load("default"), vx0=80.0 / 3.6, actuators="hardware")
+    ctl = Controller(CAL, Options())
+    seen: list[bool] = []
+    fast = ctl.allocator.solve
+
+    def spy(demand, steer, fz, mu, f_prev, inputs):  # type: ignore[no-untyped-def]
+        seen.append(_cycle_arrays(demand, steer, fz, f_prev))
+        return fast(demand, steer, fz, mu, f_prev, inputs)
+
+    ctl.allocator.solve = spy  # type: ignore[method-assign]
+    for _ in range(30):
+        out = ctl.step(plant.sensors(), man.reference)
+        plant.command(torque_nm=out.commands.torque_nm, steer_rad=out.commands.steer_rad)
+        plant.advance(0.01)
+    assert len(seen) == 30 and all(seen)
+    assert not _cycle_arrays(np.zeros(3), np.zeros(8)[::2], np.zeros(4), np.zeros(8))
+    assert not _cycle_arrays(np.zeros(3), np.zeros(4, dtype=np.float32), np.zeros(4),
+                             np.zeros(8))
