@@ -28,9 +28,12 @@ from ecu.numeric import all_finite
 
 from ._qp_kernel import (
     N_CONSTS,
+    ROWS_ACCEPTED,
+    ROWS_PIQP,
     add_move_term,
     add_null_term,
     assemble_rows,
+    cycle_afv_rows,
     cycle_qp_constraints,
     cycle_qp_objective,
     halfplane_violation,
@@ -116,6 +119,19 @@ def _as_f64(x: object, n: int) -> np.ndarray | None:
 
 
 _F64 = np.dtype(np.float64)
+_ND = np.ndarray
+_STRIDE = (8,)  # a 1-D float64 array with this stride is contiguous
+
+
+def _cycle_arrays(demand: object, steer: object, fz: object, f_prev: object) -> bool:
+    """All four are contiguous float64 arrays of shapes (3,), (4,), (4,), (8,): the
+    controller's cycle, taken as they are (``_as_f64`` each, in one expression)."""
+    return (type(demand) is _ND and type(steer) is _ND and type(fz) is _ND
+            and type(f_prev) is _ND and demand.dtype == _F64 and steer.dtype == _F64
+            and fz.dtype == _F64 and f_prev.dtype == _F64 and demand.shape == (3,)
+            and steer.shape == (4,) and fz.shape == (4,) and f_prev.shape == (8,)
+            and demand.strides == _STRIDE and steer.strides == _STRIDE
+            and fz.strides == _STRIDE and f_prev.strides == _STRIDE)
 
 
 def _finite4(x: object, default: float) -> np.ndarray:
@@ -216,6 +232,11 @@ class Allocator:
         self._identity_finalize = type(cs).finalize is ConstraintSet.finalize
         self._violation = (self._halfplane_violation
                            if type(cs).violation is ConstraintSet.violation else cs.violation)
+        # the AFV set as it is (half-plane violation, identity finalize): its polygon, rows,
+        # interior check and accepted result in one compiled call (``cycle_afv_rows``)
+        self._afv_rows = (type(cs) is AfvConstraint and self._identity_finalize
+                          and self._violation == self._halfplane_violation and not cs.iterative)
+        self._poly_shape = (4, cs.rows_per_wheel, 2)
 
     # -- helpers --------------------------------------------------------------------------
     def _assemble_constraints(self) -> None:
@@ -248,11 +269,9 @@ class Allocator:
             mu = self._mu_nominal
         mu = min(max(mu, 0.05), 2.0)
         vx = float(inputs.vx_mps) if inputs is not None else 0.0
-        d_in = _as_f64(demand, 3)
-        steer_in = _as_f64(steer_rad, 4)
-        fz_in = _as_f64(fz_hat, 4)
-        fp_in = _as_f64(f_prev, 8)
-        if d_in is None or steer_in is None or fz_in is None or fp_in is None:
+        if _cycle_arrays(demand, steer_rad, fz_hat, f_prev):
+            d_in, steer_in, fz_in, fp_in = demand, steer_rad, fz_hat, f_prev
+        else:
             d_in = np.array(demand, dtype=float).reshape(3)
             steer_in = _finite4(steer_rad, 0.0)
             fz_in = _finite4(fz_hat, self._fz_min)
@@ -266,10 +285,26 @@ class Allocator:
                            self._ms, P)
         self._solved_once = True
         cs = self.constraint
-        cs.prepare(self._fz, mu, inputs)
         qp = self.qp
-        interior = cycle_qp_constraints(cs.normals, cs.offsets, self._consts, v8, G, h, P,
-                                        qp.exact_interior, qp.chol, qp.x)
+        if self._afv_rows:
+            # prepare, the rows, the interior check and (accepted) f and polygons at once
+            f = np.empty(8)
+            polys = np.empty(self._poly_shape)
+            found = cycle_afv_rows(*cs.kernel_inputs(inputs), mu, *cs.kernel_arrays,
+                                   self._consts, v8, G, h, P, qp.exact_interior, qp.chol,
+                                   qp.x, self._accept_tol, f, polys)
+            if found == ROWS_ACCEPTED:
+                t1 = time.perf_counter()
+                status, total_iter = qp.interior_solved()
+                achieved = self.M @ f
+                t2 = time.perf_counter()
+                return AllocationResult(f, status, total_iter, "none", polys,
+                                        (t1 - t0) * 1e6, (t2 - t1) * 1e6, achieved, 1)
+            interior = found != ROWS_PIQP
+        else:
+            cs.prepare(self._fz, mu, inputs)
+            interior = cycle_qp_constraints(cs.normals, cs.offsets, self._consts, v8, G, h,
+                                            P, qp.exact_interior, qp.chol, qp.x)
         scale = self._scale
         c = self._c
         t1 = time.perf_counter()
