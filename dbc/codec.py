@@ -38,7 +38,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -644,6 +644,9 @@ class RxResult(NamedTuple):
 
 _OK = RxResult(True, None)
 
+# what ``_Receiver.would_accept`` found: (slot, counter, raw integers, values)
+_Acceptable = tuple["_Slot", int, tuple[int, ...], tuple[float, ...]]
+
 
 class _Slot:
     """Receive state of one message."""
@@ -705,6 +708,24 @@ def _frame_decoder(name: str) -> Callable[[bytes | bytearray], tuple[int, tuple]
     """The compiled check and decoder of message ``name``: ``data -> (counter, values)``
     or a reject reason."""
     return _compile(_decoder_source(spec_by_name(name)), f"decode_{name}")
+
+
+def _raw_decoder_source(spec: FrameSpec) -> str:
+    """``_decoder_source`` returning the raw integers beside the values:
+    ``(counter, raws, values)`` or the reject reason (the same checks in the same order)."""
+    src = _decoder_source(spec).replace(f"def decode_{spec.name}(", f"def decode_raw_{spec.name}(")
+    raws = ", ".join(f"r{i}" for i in range(len(spec.signals)))
+    head, _, last = src.rstrip("\n").rpartition("\n")
+    if not last.startswith("    return counter, ("):
+        raise AssertionError("unexpected decoder source")
+    return f"{head}\n{last.replace('return counter, ', f'return counter, ({raws},), ', 1)}\n"
+
+
+@cache
+def _raw_frame_decoder(name: str) -> Callable[[bytes | bytearray], tuple[int, tuple, tuple] | str]:
+    """The compiled check and decoder of message ``name`` with its raw integers:
+    ``data -> (counter, raws, values)`` or a reject reason."""
+    return _compile(_raw_decoder_source(spec_by_name(name)), f"decode_raw_{name}")
 
 
 def _builder_source(specs: tuple[FrameSpec, ...], cls: str) -> str:
@@ -919,6 +940,57 @@ class _Receiver:
         slot.stale_counted = False
         self.accepted += 1
         return _OK
+
+    def would_accept(self, msg: can.Message, now: float) -> _Acceptable | None:
+        """Whether ``feed(msg, now, veto)`` would accept ``msg`` with a veto that passes it,
+        found in one pass and changing nothing: the frame's receive slot, counter, raw
+        integers and values (the caller runs its own check on the raw integers and then
+        ``accept``s it), or None for every other frame, which the caller then ``feed``s
+        (that finds and counts the reason). A standard data frame (bytes or bytearray) of
+        one of this receiver's IDs and length, E2E and range valid, no silence to count,
+        no resync due and a valid counter step: the frames ``feed`` accepts."""
+        try:
+            fast = self._accepting.get(msg.arbitration_id)
+            if fast is None:
+                return None
+            slot, length, timeout_s, decode = fast
+            data = msg.data
+            if (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id
+                    or (type(data) is not bytearray and type(data) is not bytes)
+                    or len(data) != length or msg.dlc != length):
+                return None
+            decoded = decode(data)
+            if type(decoded) is str:
+                return None
+            counter = decoded[0]
+            t_last = slot.t_last
+            if t_last is not None and now - t_last > timeout_s and not slot.stale_counted:
+                return None  # a silence to count
+            t_ref = slot.t_ref
+            if t_ref is None or now - t_ref > timeout_s:
+                return None  # a resync
+            ref = slot.counter
+            delta = (counter - (counter if ref is None else ref)) % COUNTER_MODULO
+            if delta == 0 or delta > MAX_COUNTER_DELTA:
+                return None
+            return slot, counter, decoded[1], decoded[2]
+        except Exception:
+            return None
+
+    def accept(self, found: _Acceptable, now: float) -> None:
+        """Take a frame ``would_accept(msg, now)`` found, as ``feed`` takes it."""
+        slot, counter, _, values = found
+        slot.counter = counter
+        slot.t_ref = now
+        slot.t_last = now
+        slot.values = values
+        slot.stale_counted = False
+        self.accepted += 1
+
+    @cached_property
+    def _accepting(self) -> dict[int, tuple[_Slot, int, float, Callable]]:
+        return {s.frame_id: (self._by_id[s.frame_id][1], s.length, s.timeout_s,
+                             _raw_frame_decoder(s.name)) for s in self._specs}
 
     def feed_burst(self, msgs: list[can.Message], now: float | None = None) -> None:
         """``feed`` each frame of ``msgs`` in order (no veto), the E2E checks and decoding

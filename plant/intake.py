@@ -64,11 +64,44 @@ class CommandIntake:
         receiver's check, so a frame that fails any of them leaves the receiver's
         alive-counter reference, the rate reference and the demands as they were.
         Only a frame that passes all of them changes the demands of its own actuators.
+
+        The frame the receiver would accept and the limits pass is taken in one pass
+        (``CommandReceiver.would_accept``, then the limits, then the commit); every
+        other frame goes through ``feed_reference``, which finds and counts its reason
+        (tested equal to ``feed_reference`` for every frame).
         """
         signals = self._signals.get(msg.arbitration_id)
         if signals is None:
             return False
         now = self.clock()
+        found = self.receiver.would_accept(msg, now)
+        if found is None:
+            return self.feed_reference(msg, now)
+        fid = msg.arbitration_id
+        raw = found[2]
+        last_t = self._last_t.get(fid)
+        periods = 1 if last_t is None else limits.periods_between(now - last_t)
+        if limits.check_command_values(raw, self._last_raw.get(fid), signals[0],
+                                       periods) is not None:
+            return self.feed_reference(msg, now)  # counts the violation
+        self.receiver.accept(found, now)
+        self._judging = (now, signals[0])
+        self._judged = raw
+        self._last_raw[fid] = raw
+        self._last_t[fid] = now
+        limits.apply_command_values(raw, signals[1], self.torque_nm, self.steer_rad)
+        self.last_valid_s = now
+        self.failsafe = False
+        self.commands_applied += 1
+        return True
+
+    def feed_reference(self, msg: can.Message, now: float | None = None) -> bool:
+        """``feed`` through the receiver's ``feed`` with the limits as its veto (readable;
+        the oracle of ``feed``). ``now``: the clock's time (None: read it)."""
+        signals = self._signals.get(msg.arbitration_id)
+        if signals is None:
+            return False
+        now = self.clock() if now is None else now
         self._judging = (now, signals[0])
         if not self.receiver.feed(msg, now=now, veto=self._judge).accepted:
             return False
