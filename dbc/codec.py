@@ -1038,7 +1038,9 @@ class _Receiver:
             entries.append(entry)
         status, counters, values = burst.decode(datas, kinds)
         take = self._take
+        clock = self._clock
         n_signals = burst.n_signals
+        accepted = 0
         for j, msg in enumerate(msgs):
             entry = entries[j]
             try:
@@ -1047,8 +1049,28 @@ class _Receiver:
                     continue
                 verdict = status[j]
                 if verdict == _DECODED:
-                    take(msg, entry, counters[j], tuple(values[j][: n_signals[kinds[j]]]),
-                         now, None)
+                    counter = counters[j]
+                    vals = tuple(values[j][: n_signals[kinds[j]]])
+                    t = clock() if now is None else now
+                    # the frame _take accepts (no silence to count, no resync, a valid
+                    # counter step) taken here; any other through _take
+                    slot = entry[1]
+                    timeout_s = entry[0].timeout_s
+                    t_ref = slot.t_ref
+                    t_last = slot.t_last
+                    ref = slot.counter
+                    if (t_ref is not None and ref is not None and t - t_ref <= timeout_s
+                            and (t_last is None or slot.stale_counted
+                                 or t - t_last <= timeout_s)
+                            and 0 < (counter - ref) % COUNTER_MODULO <= MAX_COUNTER_DELTA):
+                        slot.counter = counter
+                        slot.t_ref = t
+                        slot.t_last = t
+                        slot.values = vals
+                        slot.stale_counted = False
+                        accepted += 1
+                    else:
+                        take(msg, entry, counter, vals, t, None)
                 elif verdict == _NOT_DECODED:
                     decoded = entry[2](msg.data)
                     if isinstance(decoded, str):
@@ -1059,6 +1081,7 @@ class _Receiver:
                     self._reject(_BURST_REJECTS[verdict])
             except Exception:
                 self._reject("malformed")
+        self.accepted += accepted
 
     def stale(self, now: float | None = None) -> list[str]:
         """Names of messages with no valid frame within their timeout (or never)."""

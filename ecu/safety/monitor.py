@@ -77,7 +77,61 @@ class SafetyMonitor:
         self.blocked[reason] = self.blocked.get(reason, 0) + 1
 
     def check(self, msgs: Iterable[can.Message], now: float | None = None) -> list[can.Message]:
-        """The frames of ``msgs`` that may be sent, in order; the others are counted."""
+        """The frames of ``msgs`` that may be sent, in order; the others are counted.
+
+        A command frame that passes every rule is judged and taken here in one pass;
+        every other frame through ``_check_one``, which finds and counts its reason (the
+        judgement here changes nothing, so the result is ``check_reference``'s: tested
+        equal).
+        """
+        out: list[can.Message] = []
+        seen: set[int] = set()
+        allowed = self.allowed_values = []
+        table = self._table
+        ref = self._ref
+        last_t = self._last_t
+        min_interval_s = self.min_interval_s
+        for msg in msgs:
+            fid = msg.arbitration_id
+            entry = table.get(fid)
+            data = msg.data
+            passes = False
+            if (entry is not None and type(data) is bytearray
+                    and len(data) == entry[0] and fid not in seen
+                    and not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame)):
+                last = last_t.get(fid) if now is not None else None
+                if last is None or not now - last < min_interval_s:  # type: ignore[operator]
+                    _, names, signal_limits, unpack = entry
+                    values = unpack(int.from_bytes(data, "little"))
+                    passes = True
+                    for n, v, (max_raw, rate_raw) in zip(names, values, signal_limits,
+                                                         strict=True):
+                        p = ref[n]
+                        if (p is None or v > max_raw or v < -max_raw or v - p > rate_raw
+                                or p - v > rate_raw):
+                            passes = False
+                            break
+            if passes:
+                for n, v in zip(names, values, strict=True):
+                    ref[n] = v
+                seen.add(fid)
+                allowed.append((fid, values))
+                if now is not None:
+                    last_t[fid] = now
+                out.append(msg)
+                self.passed += 1
+                continue
+            reason = self._check_one(msg, now, seen, allowed)
+            if reason is None:
+                out.append(msg)
+                self.passed += 1
+            else:
+                self._block(reason)
+        return out
+
+    def check_reference(self, msgs: Iterable[can.Message],
+                        now: float | None = None) -> list[can.Message]:
+        """``check`` by ``_check_one`` frame by frame (readable; the oracle of ``check``)."""
         out: list[can.Message] = []
         seen: set[int] = set()
         allowed = self.allowed_values = []

@@ -11,6 +11,8 @@ import math
 import can
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import dbc
 from dbc.codec import frame_from_raw
@@ -146,3 +148,57 @@ def test_allowed_values_are_the_allowed_frames_decoded() -> None:
         expected = [(f.arbitration_id, dbc.command_values(f)) for f in out
                     if f.arbitration_id in dbc.COMMAND_FRAME_IDS]
         assert mon.allowed_values == expected
+
+
+def _monitor_state(mon: SafetyMonitor) -> tuple:
+    return (mon.references(), dict(mon._last_t), dict(mon.blocked), mon.passed,
+            list(mon.allowed_values))
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_check_equals_check_reference(data) -> None:
+    """``check``'s one-pass judgement against ``check_reference`` (``_check_one`` frame by
+    frame, the oracle): bursts of command frames near and beyond the limits, duplicates,
+    frames too soon, unanchored actuators after a block, resets, status and unknown IDs,
+    wrong lengths, frame types and data types; the same frames allowed and the same state
+    after every burst."""
+    fast, ref = SafetyMonitor(), SafetyMonitor()
+    specs = dbc.codec.command_specs()
+    t = 0.0
+    for _ in range(data.draw(st.integers(1, 40), label="bursts")):
+        t += data.draw(st.sampled_from([0.0, 0.002, 0.005, 0.0049, 0.01, 0.01, 0.02]))
+        now = data.draw(st.sampled_from([t, t, t, None]))
+        burst = []
+        for _ in range(data.draw(st.integers(0, 6))):
+            spec = data.draw(st.sampled_from(specs))
+            names = [s.name for s in spec.signals]
+            max_raw, rate_raw = dbc.limits.COMMAND_SIGNAL_LIMITS[names[0]]
+            refs = fast.references()
+            vals = {}
+            for n in names:
+                base = refs[n] if refs[n] is not None else 0
+                vals[n] = int(np.clip(base + data.draw(st.integers(-rate_raw - 1, rate_raw + 1)),
+                                      -max_raw - 1, max_raw + 1))
+            msg = frame_from_raw(spec.name, vals)
+            kind = data.draw(st.sampled_from(["ok"] * 6 + ["status", "unknown", "length",
+                                                            "extended", "remote", "bytes"]))
+            if kind == "status":
+                msg = dbc.StatusEncoder().encode(dbc.types.EcuStatus())[0]
+            elif kind == "unknown":
+                msg.arbitration_id = 0x1F0
+            elif kind == "length":
+                msg.data = msg.data[:-1]
+            elif kind == "extended":
+                msg.is_extended_id = True
+            elif kind == "remote":
+                msg.is_remote_frame = True
+            elif kind == "bytes":
+                msg.data = bytes(msg.data)
+            burst.append(msg)
+        assert fast.check(burst, now) == ref.check_reference(burst, now)
+        assert _monitor_state(fast) == _monitor_state(ref)
+        if data.draw(st.integers(0, 9)) == 0:
+            torque = data.draw(st.lists(st.floats(-2000, 2000), min_size=4, max_size=4))
+            fast.reset(torque, None)
+            ref.reset(torque, None)
