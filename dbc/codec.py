@@ -644,9 +644,6 @@ class RxResult(NamedTuple):
 
 _OK = RxResult(True, None)
 
-# what ``_Receiver.would_accept`` found: (slot, counter, raw integers, values)
-_Acceptable = tuple["_Slot", int, tuple[int, ...], tuple[float, ...]]
-
 
 class _Slot:
     """Receive state of one message."""
@@ -708,6 +705,57 @@ def _frame_decoder(name: str) -> Callable[[bytes | bytearray], tuple[int, tuple]
     """The compiled check and decoder of message ``name``: ``data -> (counter, values)``
     or a reject reason."""
     return _compile(_decoder_source(spec_by_name(name)), f"decode_{name}")
+
+
+def _accept_source(spec: FrameSpec) -> str:
+    """Python source of ``CommandReceiver.accept_within_limits`` for one command message:
+    the frame checks of ``_frame_entry``, ``_decoder_source``'s E2E and decoding, the
+    acceptance rule of ``_take`` and ``dbc.limits.check_command_values`` unrolled with
+    the message's constants; returns None at the first rule the frame does not pass."""
+    from dbc import limits
+
+    n = spec.length
+    lines = [f"def accept_{spec.name}(rx, slot, msg, now, prev, t_prev):",
+             "    data = msg.data",
+             "    if (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id",
+             "            or (type(data) is not bytearray and type(data) is not bytes)",
+             f"            or len(data) != {n} or msg.dlc != {n}):",
+             "        return None"]
+    decoder = _raw_decoder_source(spec).splitlines()[1:-1]  # body without its return
+    lines += [ln.replace("return 'crc'", "return None").replace("return 'counter'", "return None")
+              .replace("return 'range'", "return None") for ln in decoder]
+    timeout = repr(spec.timeout_s)
+    lines += ["    t_last = slot.t_last",
+              f"    if t_last is not None and now - t_last > {timeout} and not slot.stale_counted:",
+              "        return None",
+              "    t_ref = slot.t_ref",
+              f"    if t_ref is None or now - t_ref > {timeout}:",
+              "        return None",
+              "    ref = slot.counter",
+              "    if ref is None:",
+              "        return None",
+              f"    delta = (counter - ref) % {COUNTER_MODULO}",
+              f"    if delta == 0 or delta > {MAX_COUNTER_DELTA}:",
+              "        return None"]
+    k = len(spec.signals)
+    lims = limits.command_signal_limits([sig.name for sig in spec.signals])
+    for i, (max_raw, _) in enumerate(lims):
+        lines += [f"    if r{i} > {max_raw} or r{i} < {-max_raw}:", "        return None"]
+    lines += ["    if prev is not None:",
+              "        dt = now - t_prev",
+              f"        periods = max(1, round(dt / {limits.CONTROL_PERIOD_S!r})) "
+              "if _isfinite(dt) else 1"]
+    for i, (_, rate_raw) in enumerate(lims):
+        lines += [f"        rate = {rate_raw} * periods",
+                  f"        p = prev[{i}]",
+                  f"        if r{i} - p > rate or p - r{i} > rate:",
+                  "            return None"]
+    values = ", ".join(f"v{i}" for i in range(k))
+    lines += ["    slot.counter = counter", "    slot.t_ref = now", "    slot.t_last = now",
+              f"    slot.values = ({values},)", "    slot.stale_counted = False",
+              "    rx.accepted += 1",
+              f"    return ({', '.join(f'r{i}' for i in range(k))},)"]
+    return "\n".join(lines) + "\n"
 
 
 def _raw_decoder_source(spec: FrameSpec) -> str:
@@ -941,57 +989,6 @@ class _Receiver:
         self.accepted += 1
         return _OK
 
-    def would_accept(self, msg: can.Message, now: float) -> _Acceptable | None:
-        """Whether ``feed(msg, now, veto)`` would accept ``msg`` with a veto that passes it,
-        found in one pass and changing nothing: the frame's receive slot, counter, raw
-        integers and values (the caller runs its own check on the raw integers and then
-        ``accept``s it), or None for every other frame, which the caller then ``feed``s
-        (that finds and counts the reason). A standard data frame (bytes or bytearray) of
-        one of this receiver's IDs and length, E2E and range valid, no silence to count,
-        no resync due and a valid counter step: the frames ``feed`` accepts."""
-        try:
-            fast = self._accepting.get(msg.arbitration_id)
-            if fast is None:
-                return None
-            slot, length, timeout_s, decode = fast
-            data = msg.data
-            if (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id
-                    or (type(data) is not bytearray and type(data) is not bytes)
-                    or len(data) != length or msg.dlc != length):
-                return None
-            decoded = decode(data)
-            if type(decoded) is str:
-                return None
-            counter = decoded[0]
-            t_last = slot.t_last
-            if t_last is not None and now - t_last > timeout_s and not slot.stale_counted:
-                return None  # a silence to count
-            t_ref = slot.t_ref
-            if t_ref is None or now - t_ref > timeout_s:
-                return None  # a resync
-            ref = slot.counter
-            delta = (counter - (counter if ref is None else ref)) % COUNTER_MODULO
-            if delta == 0 or delta > MAX_COUNTER_DELTA:
-                return None
-            return slot, counter, decoded[1], decoded[2]
-        except Exception:
-            return None
-
-    def accept(self, found: _Acceptable, now: float) -> None:
-        """Take a frame ``would_accept(msg, now)`` found, as ``feed`` takes it."""
-        slot, counter, _, values = found
-        slot.counter = counter
-        slot.t_ref = now
-        slot.t_last = now
-        slot.values = values
-        slot.stale_counted = False
-        self.accepted += 1
-
-    @cached_property
-    def _accepting(self) -> dict[int, tuple[_Slot, int, float, Callable]]:
-        return {s.frame_id: (self._by_id[s.frame_id][1], s.length, s.timeout_s,
-                             _raw_frame_decoder(s.name)) for s in self._specs}
-
     def feed_burst(self, msgs: list[can.Message], now: float | None = None) -> None:
         """``feed`` each frame of ``msgs`` in order (no veto), the E2E checks and decoding
         of the whole burst in one compiled call: the same verdicts, counts (in the same
@@ -1147,6 +1144,29 @@ class CommandReceiver(_Receiver):
     def value(self) -> Commands | None:
         """Commands from the latest valid frame of every command message; None until all seen."""
         return self._build(self._slot_list)
+
+    def accept_within_limits(self, msg: can.Message, now: float,
+                             prev: tuple[int, ...] | None, t_prev: float) -> tuple[int, ...] | None:
+        """``feed(msg, now, veto)`` in one pass for the frame it accepts with the raw-unit
+        limits as the veto (``dbc.limits.check_command_values`` against ``prev``, the
+        last accepted raw values of that ID, ``periods_between(now - t_prev)`` periods
+        ago): its raw integers, the receive state moved as ``feed`` moves it. None for
+        every other frame, with nothing changed or counted: the caller then ``feed``s it,
+        which finds and counts the reason. A standard data frame (bytes or bytearray) of
+        a command ID and its length, E2E and range valid, no silence to count, no resync
+        due, a valid counter step, within the limits: the frames ``feed`` accepts."""
+        entry = self._accepting.get(msg.arbitration_id)
+        if entry is None:
+            return None
+        try:
+            return entry[0](self, entry[1], msg, now, prev, t_prev)
+        except Exception:
+            return None
+
+    @cached_property
+    def _accepting(self) -> dict[int, tuple[Callable, _Slot]]:
+        return {s.frame_id: (_compile(_accept_source(s), f"accept_{s.name}"),
+                             self._by_id[s.frame_id][1]) for s in self._specs}
 
 
 class StatusReceiver(_Receiver):

@@ -65,26 +65,20 @@ class CommandIntake:
         alive-counter reference, the rate reference and the demands as they were.
         Only a frame that passes all of them changes the demands of its own actuators.
 
-        The frame the receiver would accept and the limits pass is taken in one pass
-        (``CommandReceiver.would_accept``, then the limits, then the commit); every
-        other frame goes through ``feed_reference``, which finds and counts its reason
-        (tested equal to ``feed_reference`` for every frame).
+        The frame the receiver accepts within the limits is taken in one pass
+        (``CommandReceiver.accept_within_limits``); every other frame goes through
+        ``feed_reference``, which finds and counts its reason (tested equal to
+        ``feed_reference`` for every frame).
         """
-        signals = self._signals.get(msg.arbitration_id)
+        fid = msg.arbitration_id
+        signals = self._signals.get(fid)
         if signals is None:
             return False
         now = self.clock()
-        found = self.receiver.would_accept(msg, now)
-        if found is None:
+        raw = self.receiver.accept_within_limits(msg, now, self._last_raw.get(fid),
+                                                 self._last_t.get(fid, now))
+        if raw is None:
             return self.feed_reference(msg, now)
-        fid = msg.arbitration_id
-        raw = found[2]
-        last_t = self._last_t.get(fid)
-        periods = 1 if last_t is None else limits.periods_between(now - last_t)
-        if limits.check_command_values(raw, self._last_raw.get(fid), signals[0],
-                                       periods) is not None:
-            return self.feed_reference(msg, now)  # counts the violation
-        self.receiver.accept(found, now)
         self._judging = (now, signals[0])
         self._judged = raw
         self._last_raw[fid] = raw

@@ -37,6 +37,9 @@ if TYPE_CHECKING:
     from plant.fmu.host import FmuPlant
 
 GC_PERIODS = 100  # lockstep cycles between two young-generation collections
+# zlib level of bus.blf's containers: level 1 compresses a DLC's log in about a quarter
+# of the CPU time of the default level (6) for a file about 6 % larger (the same frames)
+BLF_COMPRESSION_LEVEL = 1
 
 
 class _SingleThreadQueue(collections.deque):
@@ -273,7 +276,8 @@ def run_lockstep(
     gc.disable()
     t_wall = time.perf_counter()
     first_cycle_unix_s: float | None = None
-    with BusLogWriter(out / "bus.blf", background=True) as blf:
+    with BusLogWriter(out / "bus.blf", background=True,
+                      compression_level=BLF_COMPRESSION_LEVEL) as blf:
 
         def log_wire() -> int:
             msgs = logger_bus.drain()
