@@ -273,6 +273,28 @@ def _analogue(y_true: np.ndarray, n: np.ndarray, bias: np.ndarray, drift: np.nda
 
 
 @njit(cache=True)
+def _measure_step(truth: np.ndarray, out: np.ndarray, perm: np.ndarray, wheel_speed_at: int,
+                  n: np.ndarray, bias: np.ndarray, drift: np.ndarray, phi: np.ndarray,
+                  q: np.ndarray, white: np.ndarray, quantised: np.ndarray,
+                  res_safe: np.ndarray, angle: np.ndarray, omega_last: np.ndarray,
+                  omega_out: np.ndarray, edge_index: np.ndarray, edge_time: np.ndarray,
+                  ref_index: np.ndarray, ref_time: np.ndarray, tooth_error: np.ndarray,
+                  pitch: float, count_method: bool, window_s: float, resolution_s: float,
+                  t_s: float, dt: float) -> None:
+    """``SensorModel.measure_vector_reference`` for a sample after the first (dt > 0) in
+    one call: the analogue channels (``_analogue``) and the wheel-speed sensors
+    (``_encoder_step``) with the same operations in the same order (tested equal)."""
+    y = _analogue(truth[perm], n, bias, drift, phi, q, white, quantised, res_safe, True)
+    for i in range(perm.size):
+        out[perm[i]] = y[i]
+    omega = truth[wheel_speed_at : wheel_speed_at + 4].copy()
+    _encoder_step(angle, omega_last, omega, omega_out, edge_index, edge_time, ref_index,
+                  ref_time, tooth_error, pitch, count_method, window_s, resolution_s, t_s, dt)
+    omega_last[:] = omega
+    out[wheel_speed_at : wheel_speed_at + 4] = omega_out
+
+
+@njit(cache=True)
 def _stamp(t: float, resolution_s: float) -> float:
     return math.floor(t / resolution_s + 1e-9) * resolution_s if resolution_s > 0.0 else t
 
@@ -415,9 +437,26 @@ class SensorModel:
 
     def measure_vector(self, t_s: float, truth: np.ndarray, out: np.ndarray) -> None:
         """``measure`` on flat vectors (``dbc.types`` channel order): the measured frame of
-        the true values ``truth`` into ``out`` (the same values and draws; tested equal)."""
+        the true values ``truth`` into ``out`` (the same values and draws; tested equal).
+        After the first sample one compiled call (``_measure_step``) does it all."""
         dt = self._time_step(t_s)
         n = self._normals()
+        if self._t_last is not None and dt > 0.0:
+            ws = self.spec.wheel_speed
+            _measure_step(truth, out, _MODEL_CHANNELS, _WHEEL_SPEED.start, n, self._bias,
+                          self._drift, self._phi, self._q, self._white, self._quantised,
+                          self._res_safe, self._angle, self._omega_last, self._omega_out,
+                          self._edge_index, self._edge_time, self._ref_index, self._ref_time,
+                          self._tooth_error, self._pitch, ws.method == "count", ws.window_s,
+                          ws.timer_resolution_s, t_s, dt)
+            self._t_last = t_s
+            return
+        self.measure_vector_reference(t_s, dt, n, truth, out)
+
+    def measure_vector_reference(self, t_s: float, dt: float, n: np.ndarray,
+                                 truth: np.ndarray, out: np.ndarray) -> None:
+        """``measure_vector`` after its time step and normals, by the analogue kernel and
+        the wheel-speed path called one by one (readable; the oracle of ``_measure_step``)."""
         perm = _MODEL_CHANNELS
         y = _analogue(truth[perm], n, self._bias, self._drift, self._phi, self._q, self._white,
                       self._quantised, self._res_safe, dt > 0.0)

@@ -76,3 +76,33 @@ def test_publish_sends_the_frames_of_sensors(sensors: str) -> None:
             [(m.arbitration_id, bytes(m.data), m.dlc) for m in want], k
         _drive(plant, k)
         _drive(twin, k)
+
+
+@pytest.mark.parametrize("method", ["period", "count"])
+def test_one_call_measurement_equals_the_call_by_call_path(method: str) -> None:
+    """``_measure_step`` (one compiled call a sample) against
+    ``measure_vector_reference`` (the analogue kernel and the wheel-speed path one by
+    one, the oracle): the same measured vectors bit for bit and the same sensor state, on
+    random true values with wheels forward, backward and at rest, over uneven time steps."""
+    import dataclasses
+
+    spec = PARAMS.sensor_spec
+    spec = dataclasses.replace(spec, wheel_speed=dataclasses.replace(spec.wheel_speed,
+                                                                     method=method))
+    fast, ref = SensorModel(spec, seed=3), SensorModel(spec, seed=3)
+    rng = np.random.default_rng(11)
+    t = 0.0
+    truth = rng.normal(size=33)
+    for k in range(400):
+        t += float(rng.choice([0.01, 0.01, 0.02, 0.005, 0.0101]))
+        truth = truth + 0.05 * rng.normal(size=33)
+        truth[13:17] = rng.choice([60.0, -30.0, 0.0, 1e-3]) + rng.normal(size=4)
+        out_f, out_r = np.full(33, np.nan), np.full(33, np.nan)
+        fast.measure_vector(t, truth, out_f)
+        dt = ref._time_step(t)
+        ref.measure_vector_reference(t, dt, ref._normals(), truth, out_r)
+        assert out_f.tobytes() == out_r.tobytes(), k
+        for name in ("_drift", "_angle", "_omega_last", "_omega_out", "_edge_index",
+                     "_edge_time", "_ref_index", "_ref_time"):
+            assert getattr(fast, name).tobytes() == getattr(ref, name).tobytes(), (k, name)
+        assert fast._t_last == ref._t_last
