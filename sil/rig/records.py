@@ -57,6 +57,13 @@ _BLF_HEADER_SIZE = _blf.OBJ_HEADER_BASE_STRUCT.size + _blf.OBJ_HEADER_V1_STRUCT.
 if (_BLF_CAN_OBJECT.size != _BLF_HEADER_SIZE + _blf.CAN_MSG_STRUCT.size
         or _blf.CAN_MSG_STRUCT.size % 4):
     raise ImportError("python-can's BLF object layout is not the one BusLogWriter packs")
+# The same object as its fixed head (object header up to the timestamp: the same for
+# every classic frame) and the tail of the per-frame fields, for ``log``
+_BLF_CAN_HEAD = struct.pack("<4sHHLLLHH", b"LOBJ", _BLF_HEADER_SIZE, 1, _BLF_CAN_OBJECT.size,
+                            _blf.CAN_MESSAGE, _blf.TIME_ONE_NANS, 0, 0)
+_BLF_CAN_TAIL = struct.Struct("<QHBBL8s")
+if len(_BLF_CAN_HEAD) + _BLF_CAN_TAIL.size != _BLF_CAN_OBJECT.size:
+    raise ImportError("BusLogWriter's split of the BLF object does not add up")
 
 
 class BusLogWriter(can.BLFWriter):
@@ -162,38 +169,52 @@ class BusLogWriter(can.BLFWriter):
         ``on_message_received``'s fast path unrolled into one loop over the frames (the
         same bytes and bookkeeping; tested equal to ``log_reference``).
         """
-        pack = _BLF_CAN_OBJECT.pack
+        head = _BLF_CAN_HEAD
+        pack_tail = _BLF_CAN_TAIL.pack
         size = _BLF_CAN_OBJECT.size
         ext_flag = _blf.CAN_MSG_EXT
         remote_flag = _blf.REMOTE_FLAG
         dir_flag = _blf.DIR
-        kind = _blf.CAN_MESSAGE
-        nans = _blf.TIME_ONE_NANS
         channel = self.channel
         limit = self.max_container_size
-        for msg in msgs:
-            if msg.is_error_frame or msg.is_fd or msg.channel is not None:
-                self.on_message_received(msg)
-                continue
-            timestamp = msg.timestamp
-            start = self.start_timestamp
-            if start is None:
-                start = self.start_timestamp = int(timestamp * 1000) / 1000
-            self.stop_timestamp = timestamp
-            ns = int((timestamp - start) * 1e9)
-            arb_id = msg.arbitration_id
-            if msg.is_extended_id:
-                arb_id |= ext_flag
-            flags = remote_flag if msg.is_remote_frame else 0
-            if not msg.is_rx:
-                flags |= dir_flag
-            self._buffer.append(pack(
-                b"LOBJ", _BLF_HEADER_SIZE, 1, size, kind, nans, 0, 0, ns if ns > 0 else 0,
-                channel, flags, msg.dlc, arb_id, bytes(msg.data)))
-            self._buffer_size += size
-            self.object_count += 1
-            if self._buffer_size >= limit:
-                self._flush()
+        buffer = self._buffer
+        n_size = self._buffer_size
+        n_objects = self.object_count
+        start = self.start_timestamp
+        stop = self.stop_timestamp
+        try:
+            for msg in msgs:
+                if msg.is_error_frame or msg.is_fd or msg.channel is not None:
+                    self._buffer_size, self.object_count = n_size, n_objects
+                    self.start_timestamp, self.stop_timestamp = start, stop
+                    self.on_message_received(msg)
+                    buffer, n_size, n_objects = self._buffer, self._buffer_size, self.object_count
+                    start, stop = self.start_timestamp, self.stop_timestamp
+                    continue
+                timestamp = msg.timestamp
+                if start is None:
+                    start = int(timestamp * 1000) / 1000
+                stop = timestamp
+                ns = int((timestamp - start) * 1e9)
+                arb_id = msg.arbitration_id
+                if msg.is_extended_id:
+                    arb_id |= ext_flag
+                flags = remote_flag if msg.is_remote_frame else 0
+                if not msg.is_rx:
+                    flags |= dir_flag
+                buffer.append(head)
+                buffer.append(pack_tail(ns if ns > 0 else 0, channel, flags, msg.dlc, arb_id,
+                                        bytes(msg.data)))
+                n_size += size
+                n_objects += 1
+                if n_size >= limit:
+                    self._buffer_size, self.object_count = n_size, n_objects
+                    self.start_timestamp, self.stop_timestamp = start, stop
+                    self._flush()
+                    buffer, n_size = self._buffer, self._buffer_size
+        finally:
+            self._buffer_size, self.object_count = n_size, n_objects
+            self.start_timestamp, self.stop_timestamp = start, stop
 
 
 @dataclass
