@@ -174,6 +174,7 @@ class PlantCore:
             raise ValueError("truth_table must have the layout of truth_row_layout()")
         self.truth_table = truth_table
         self.frames_encoded = 0
+        self._commanded_version = -1  # the intake's demand_version the car holds
 
     def warm_up(self) -> None:
         """Build the codec's tables, load the compiled sensor and truth paths and fill the
@@ -194,8 +195,13 @@ class PlantCore:
         n = math.ceil((t_sim_s - plant.t) / plant.dt - _STEP_TOL)
         if n <= 0:
             return
-        torque, steer = self.intake.demands(self._actual_steer, n * plant.dt)
-        plant.command(torque_nm=torque, steer_rad=steer)
+        intake = self.intake
+        torque, steer = intake.demands(self._actual_steer, n * plant.dt)
+        if intake.demand_version != self._commanded_version:
+            # the car holds the demands it was last commanded: re-commanding the same
+            # ones changes nothing (the core is the car's only commander)
+            plant.command(torque_nm=torque, steer_rad=steer)
+            self._commanded_version = intake.demand_version
         plant.advance(n * plant.dt)
 
     def receive(self, msg: can.Message, t_sim_s: float) -> None:

@@ -54,6 +54,9 @@ class CommandIntake:
         self.failsafe = False
         self.failsafe_entries = 0
         self.commands_applied = 0
+        # counts the changes of the demands (a frame applied, a fail-safe step): equal
+        # counts, equal demands
+        self.demand_version = 0
 
     def feed(self, msg: can.Message) -> bool:
         """Check one frame; returns True when it changed the actuator demands.
@@ -87,6 +90,7 @@ class CommandIntake:
         self.last_valid_s = now
         self.failsafe = False
         self.commands_applied += 1
+        self.demand_version += 1
         return True
 
     def feed_reference(self, msg: can.Message, now: float | None = None) -> bool:
@@ -107,6 +111,7 @@ class CommandIntake:
         self.last_valid_s = now
         self.failsafe = False
         self.commands_applied += 1
+        self.demand_version += 1
         return True
 
     def _judge(self, msg: can.Message) -> str | None:
@@ -145,4 +150,5 @@ class CommandIntake:
             step = limits.TORQUE_RATE_NM_PER_PERIOD * dt_s / limits.CONTROL_PERIOD_S
             magnitude = np.maximum(np.abs(self.torque_nm) - step, 0.0)
             self.torque_nm = np.sign(self.torque_nm) * magnitude
+            self.demand_version += 1
         return self.torque_nm, self.steer_rad
