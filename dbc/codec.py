@@ -721,7 +721,7 @@ def _accept_source(spec: FrameSpec) -> str:
              "            or (type(data) is not bytearray and type(data) is not bytes)",
              f"            or len(data) != {n} or msg.dlc != {n}):",
              "        return None"]
-    decoder = _raw_decoder_source(spec).splitlines()[1:-1]  # body without its return
+    decoder = _decoder_source(spec).splitlines()[1:-1]  # body without its return
     lines += [ln.replace("return 'crc'", "return None").replace("return 'counter'", "return None")
               .replace("return 'range'", "return None") for ln in decoder]
     timeout = repr(spec.timeout_s)
@@ -756,24 +756,6 @@ def _accept_source(spec: FrameSpec) -> str:
               "    rx.accepted += 1",
               f"    return ({', '.join(f'r{i}' for i in range(k))},)"]
     return "\n".join(lines) + "\n"
-
-
-def _raw_decoder_source(spec: FrameSpec) -> str:
-    """``_decoder_source`` returning the raw integers beside the values:
-    ``(counter, raws, values)`` or the reject reason (the same checks in the same order)."""
-    src = _decoder_source(spec).replace(f"def decode_{spec.name}(", f"def decode_raw_{spec.name}(")
-    raws = ", ".join(f"r{i}" for i in range(len(spec.signals)))
-    head, _, last = src.rstrip("\n").rpartition("\n")
-    if not last.startswith("    return counter, ("):
-        raise AssertionError("unexpected decoder source")
-    return f"{head}\n{last.replace('return counter, ', f'return counter, ({raws},), ', 1)}\n"
-
-
-@cache
-def _raw_frame_decoder(name: str) -> Callable[[bytes | bytearray], tuple[int, tuple, tuple] | str]:
-    """The compiled check and decoder of message ``name`` with its raw integers:
-    ``data -> (counter, raws, values)`` or a reject reason."""
-    return _compile(_raw_decoder_source(spec_by_name(name)), f"decode_raw_{name}")
 
 
 def _builder_source(specs: tuple[FrameSpec, ...], cls: str) -> str:
