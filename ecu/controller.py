@@ -9,55 +9,27 @@ Pure code, no I/O; the controller keeps its own time as cycle x period.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from dbc.codec import sensor_specs
 from dbc.types import Commands, Sensors
 from ecu.actuation import Actuation
 from ecu.allocation import Allocator, effectiveness_matrix
 from ecu.allocation.constraints import ConstraintInputs
 from ecu.calibration import Calibration
-from ecu.estimation import SignalConditioner, WheelSpeedObserver
-from ecu.loads import estimate_loads, static_loads
+from ecu.estimation import WheelSpeedObserver
+from ecu.inputs import InputStage
+from ecu.loads import LoadStage
 from ecu.motion import MotionController, resistance_n
 from ecu.numeric import all_finite
 from ecu.options import Options
 from ecu.reference import Reference
 from ecu.safety.limiter import Limiter
 
-from ._step_kernel import lowpass_step, moving_mean, sanitise_arrays, wheel_inputs
+from ._step_kernel import N_WHEEL_STATE, wheel_inputs, wheel_speed_observer
 
-# Plausibility windows for the sanitiser: a value outside (or non-finite) is replaced by the
-# last good one and reported. Wide enough never to clip a real manoeuvre.
-_SCALAR_RANGES: tuple[tuple[str, float], ...] = (
-    ("ax_mps2", 50.0),
-    ("ay_mps2", 50.0),
-    ("az_mps2", 50.0),
-    ("yaw_rate_rad_s", 10.0),
-    ("roll_rate_rad_s", 10.0),
-    ("pitch_rate_rad_s", 10.0),
-    ("roll_rad", 0.5),
-    ("pitch_rad", 0.5),
-    ("heading_rad", 1.0e4),
-    ("vx_mps", 100.0),
-    ("vy_mps", 50.0),
-    ("x_m", 1.0e7),
-    ("y_m", 1.0e7),
-)
-_ARRAY_RANGES: tuple[tuple[str, float, float], ...] = (
-    ("wheel_speed_rad_s", -500.0, 500.0),
-    ("steer_rad", -1.0, 1.0),
-    ("susp_travel_m", -0.5, 0.5),
-    ("torque_nm", -5000.0, 5000.0),
-    ("wheel_load_n", 0.0, 5.0e4),
-)
-
-_ARRAY_NAMES = tuple(name for name, _, _ in _ARRAY_RANGES)
-_ARRAY_FIELDS = frozenset(_ARRAY_NAMES)
 _F64 = np.dtype(np.float64)
 
 
@@ -101,168 +73,6 @@ class ControllerOutput:
     diagnostics: Diagnostics
 
 
-class _Sanitiser:
-    """Holds the last good value of every sensor field; replaces non-finite/implausible ones."""
-
-    def __init__(self, cal: Calibration) -> None:
-        self.cal = cal
-        self._bounds = np.array([[lo, hi] for _, lo, hi in _ARRAY_RANGES])
-        self.reset()
-
-    def reset(self) -> None:
-        self.good = Sensors(wheel_load_n=static_loads(self.cal))
-
-    def apply(self, s: Sensors) -> tuple[Sensors, tuple[str, ...]]:
-        """The held frame with every plausible value of s taken over, and the fields that
-        were not (same result as ``apply_reference``; the wheel arrays by one kernel)."""
-        sd = getattr(s, "__dict__", None)
-        if sd is None:
-            return self.apply_reference(s)
-        good = self.good
-        gd = good.__dict__
-        faults: list[str] = []
-        for name, lim in _SCALAR_RANGES:
-            v = sd[name] if name in sd else getattr(s, name)
-            if type(v) is not float:
-                try:
-                    v = float(v)
-                except (TypeError, ValueError):
-                    v = math.nan
-            if -lim <= v <= lim:  # False for NaN
-                gd[name] = v
-            else:
-                faults.append(name)
-        a0, a1, a2, a3, a4 = [sd.get(name) for name in _ARRAY_NAMES]
-        if _is_c4(a0) and _is_c4(a1) and _is_c4(a2) and _is_c4(a3) and _is_c4(a4):
-            b0, b1, b2, b3, b4 = [gd[name] for name in _ARRAY_NAMES]
-            mask = sanitise_arrays(a0, a1, a2, a3, a4, b0, b1, b2, b3, b4, self._bounds)
-            if mask:
-                faults.extend(n for k, n in enumerate(_ARRAY_NAMES) if mask >> k & 1)
-        else:
-            self._arrays_reference(s, faults)
-        return good, tuple(faults)
-
-    def apply_reference(self, s: Sensors) -> tuple[Sensors, tuple[str, ...]]:
-        """``apply`` field by field in plain Python and numpy (readable; the oracle)."""
-        good = self.good
-        faults: list[str] = []
-        for name, lim in _SCALAR_RANGES:
-            v = getattr(s, name)
-            try:
-                fv = float(v)
-            except (TypeError, ValueError):
-                fv = math.nan
-            if -lim <= fv <= lim:  # False for NaN
-                setattr(good, name, fv)
-            else:
-                faults.append(name)
-        self._arrays_reference(s, faults)
-        return good, tuple(faults)
-
-    def _arrays_reference(self, s: Sensors, faults: list[str]) -> None:
-        good = self.good
-        for name, lo, hi in _ARRAY_RANGES:
-            arr = getattr(s, name)
-            try:
-                a = np.asarray(arr, dtype=float)
-            except (TypeError, ValueError):
-                faults.append(name)
-                continue
-            if a.shape != (4,):
-                faults.append(name)
-                continue
-            dst = getattr(good, name)
-            ok = (a >= lo) & (a <= hi)  # False for NaN
-            dst[ok] = a[ok]
-            if not ok.all():
-                faults.append(name)
-
-
-def slow_sensor_fields() -> dict[str, int]:
-    """Sensor array fields carried by messages slower than the control period: field ->
-    the message's cycle in control periods (from the DBC's GenMsgCycleTime)."""
-    out: dict[str, int] = {}
-    for spec in sensor_specs():
-        if spec.period_ticks > 1:
-            for sig in spec.signals:
-                if sig.field in _ARRAY_FIELDS:
-                    out[sig.field] = max(out.get(sig.field, 1), spec.period_ticks)
-    return out
-
-
-class _SlowSignals:
-    """Moving average over one message cycle of the fields sent slower than every period.
-
-    A 20 ms message read every 10 ms is a staircase: its value steps every second period,
-    a period-2 component that the loads, the bump-steer feed-forward and through them
-    the eq. (24) compensation (gain 20 at the Nyquist frequency) turn into command
-    chatter. The mean of the last n held samples (n = the cycle in periods) has a zero at
-    that frequency and makes the staircase a ramp (linear interpolation between the
-    message's samples), at (n - 1)/2 periods of delay: 5 ms for the 20 ms messages.
-    """
-
-    def __init__(self, fields: dict[str, int]) -> None:
-        self.fields = fields
-        self.reset()
-
-    def reset(self) -> None:
-        self._hist = {name: np.zeros((n, 4)) for name, n in self.fields.items()}
-        self._count = dict.fromkeys(self.fields, 0)
-
-    def apply(self, s: Sensors) -> Sensors:
-        """A shallow copy of s with each slow field replaced by its moving mean (a new
-        array; same result as ``apply_reference``)."""
-        if not self.fields:
-            return s
-        out = object.__new__(type(s))
-        out.__dict__.update(s.__dict__)
-        hist, count = self._hist, self._count
-        for name in self.fields:
-            x = getattr(s, name)
-            if not _is_c4(x):
-                x = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(4))
-            mean = np.empty(4)
-            count[name] = moving_mean(hist[name], count[name], x, mean)
-            setattr(out, name, mean)
-        return out
-
-    @staticmethod
-    def mean_reference(history: list[np.ndarray]) -> np.ndarray:
-        """The moving mean of the held samples (oldest first), in numpy: the kernel's oracle."""
-        return sum(history[1:], history[0]) / len(history)
-
-
-class _LowPass:
-    """First-order low-pass of a (4,) signal sampled every period (exact discretisation).
-
-    Used on the wheel-load estimate: a load estimated from accelerations (or measured by
-    transducers) answers the allocation of the previous period within that period, so
-    with saturated tires (bounds that scale with the load) the allocation and the load
-    estimate can form a loop that oscillates at the Nyquist frequency. tau = 0: no filter.
-    """
-
-    def __init__(self, tau_s: float, period_s: float) -> None:
-        self.beta = 1.0 - math.exp(-period_s / tau_s) if tau_s > 0.0 else 1.0
-        if self.beta < 1.0:
-            # load the compiled step now: its first use is the second period, where loading
-            # it from the cache cost a 5-7 ms step
-            lowpass_step(np.zeros(4), np.zeros(4), self.beta)
-        self.reset()
-
-    def reset(self) -> None:
-        self.y: np.ndarray | None = None
-
-    def apply(self, x: np.ndarray) -> np.ndarray:
-        """The filtered signal, a new array (y + beta (x - y) by the compiled step)."""
-        if self.y is None or self.beta >= 1.0:
-            self.y = np.array(x, dtype=float)
-        elif _is_c4(x):
-            self.y = lowpass_step(self.y, x, self.beta)
-        else:
-            self.y = self.y + self.beta * (x - self.y)
-        return self.y
-
-
 class Controller:
     """Hierarchical tire-force allocation controller (paper section III), one step per period."""
 
@@ -277,11 +87,13 @@ class Controller:
             cal, steering=self.opts.steering, compensate_dynamics=self.opts.compensates
         )
         self.limiter = Limiter()
-        self._sanitiser = _Sanitiser(cal)
-        self._conditioner = SignalConditioner(cal)
-        self._slow = _SlowSignals(slow_sensor_fields())
-        self._load_filter = _LowPass(cal.load_filter_s, cal.period_s)
+        # sanitise -> condition -> slow-signal means, and the load estimate through its
+        # low-pass: one compiled call each (ecu.inputs, ecu.loads hold the readable forms)
+        self._inputs = InputStage(cal)
+        self._loads = LoadStage(self.opts.load, cal, cal.load_filter_s, cal.period_s)
         self._wheel_obs = WheelSpeedObserver(cal.alloc_afv_wheel_speed_tau_s, cal.period_s)
+        self._wheel_state = np.zeros(N_WHEEL_STATE)
+        self._omega = np.zeros(4)
         self._ci = ConstraintInputs(period_s=cal.period_s)
         self._bump = np.asarray(cal.bump_steer_rad_per_m, dtype=float)
         self._iw_over_r = cal.wheel_inertia_kgm2 / cal.wheel_radius_m
@@ -298,11 +110,9 @@ class Controller:
         self.motion.reset()
         self.actuation.reset()
         self.limiter.reset()
-        self._sanitiser.reset()
-        self._conditioner.reset()
-        self._slow.reset()
-        self._load_filter.reset()
-        self._wheel_obs.reset()
+        self._inputs.reset()
+        self._loads.reset()
+        self._wheel_state[:] = 0.0
         self._f_prev = np.zeros(8)
         self._achieved: tuple[float, float, float] | None = None
         self._last_demand: tuple[float, float, float] | None = None
@@ -313,12 +123,14 @@ class Controller:
         constant 0) or the wheel-dynamics observer's estimate, with the wheel's angular
         acceleration (T - r Fx_hat) / I_w from the measured torque and this period's
         tire-force estimate."""
-        obs = self._wheel_obs
+        obs = self._wheel_obs  # its gain and period; its state is self._wheel_state
         if obs.gain >= 1.0:
             return encoder
         cal = self.cal
-        rate = (torque - cal.wheel_radius_m * self._fx_now) / cal.wheel_inertia_kgm2
-        return np.array(obs(encoder.tolist(), rate.tolist()))
+        wheel_speed_observer(encoder, torque, self._fx_now, cal.wheel_radius_m,
+                             cal.wheel_inertia_kgm2, 0.5 * obs.period_s, obs.gain,
+                             self._wheel_state, self._omega)
+        return self._omega
 
     def step(self, sensors: Sensors, reference: Reference) -> ControllerOutput:
         """One control period: sanitise, estimate loads, demand, allocate, actuate, limit."""
@@ -326,13 +138,11 @@ class Controller:
         cal, opts = self.cal, self.opts
         t0 = clock()
         t_s = self.cycle * cal.period_s
-        s, faults = self._sanitiser.apply(sensors)
-        s = self._conditioner.apply(s)
-        s = self._slow.apply(s)
+        s, faults = self._inputs.apply(sensors)
         errors: list[str] = []
         t1 = clock()
 
-        fz_hat = self._load_filter.apply(estimate_loads(opts.load, cal, s))
+        fz_hat = self._loads.apply(s)
         mu = cal.mu_nominal
         t2 = clock()
 

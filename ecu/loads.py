@@ -35,6 +35,7 @@ import math
 import numpy as np
 
 from dbc.types import Sensors
+from ecu import _step_kernel as k
 from ecu.calibration import G_MPS2, Calibration
 
 FZ_MIN_N = 50.0
@@ -136,3 +137,94 @@ def estimate_loads(
     if kind == "true":
         return true_loads(sensors)
     raise ValueError(f"unknown load estimator {kind!r}")
+
+
+def _c4(x: object) -> np.ndarray:
+    """A contiguous float64 copy of a 4-wheel array (ValueError for any other size)."""
+    return np.array(x, dtype=np.float64).reshape(4)
+
+
+class LoadLowPass:
+    """First-order low-pass of a (4,) signal sampled every period (exact discretisation).
+
+    Used on the wheel-load estimate: a load estimated from accelerations (or measured by
+    transducers) answers the allocation of the previous period within that period, so
+    with saturated tires (bounds that scale with the load) the allocation and the load
+    estimate can form a loop that oscillates at the Nyquist frequency. tau = 0: no filter.
+    """
+
+    def __init__(self, tau_s: float, period_s: float) -> None:
+        self.beta = 1.0 - math.exp(-period_s / tau_s) if tau_s > 0.0 else 1.0
+        self.reset()
+
+    def reset(self) -> None:
+        self.y: np.ndarray | None = None
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """The filtered signal, a new array: y + beta (x - y)."""
+        if self.y is None or self.beta >= 1.0:
+            self.y = np.array(x, dtype=float)
+        else:
+            self.y = self.y + self.beta * (x - self.y)
+        return self.y
+
+
+class LoadStageReference:
+    """``estimate_loads`` (roll from the jounce) through ``LoadLowPass``: the readable
+    form of :class:`LoadStage` (same interface)."""
+
+    def __init__(self, kind: str, cal: Calibration, tau_s: float, period_s: float) -> None:
+        self.kind, self.cal = kind, cal
+        self.filter = LoadLowPass(tau_s, period_s)
+
+    def reset(self) -> None:
+        self.filter.reset()
+
+    def apply(self, sensors: Sensors) -> np.ndarray:
+        """This period's filtered wheel loads (a new array)."""
+        return self.filter.apply(estimate_loads(self.kind, self.cal, sensors))
+
+
+class LoadStage:
+    """:class:`LoadStageReference` in one compiled call (``ecu._step_kernel.load_stage``),
+    the same results bit for bit."""
+
+    def __init__(self, kind: str, cal: Calibration, tau_s: float, period_s: float) -> None:
+        if kind not in k.LOAD_KINDS:
+            raise ValueError(f"unknown load estimator {kind!r}")
+        self._kernel = k.load_stage
+        self.kind = kind
+        self._kind = k.LOAD_KINDS[kind]
+        p = np.zeros(k.N_LOAD_PARAMS)
+        p[k.L_M], p[k.L_MS], p[k.L_L] = cal.mass_kg, cal.sprung_mass_kg, cal.wheelbase_m
+        p[k.L_A], p[k.L_B], p[k.L_H] = cal.a_m, cal.b_m, cal.cg_height_m
+        p[k.L_TRACK], p[k.L_R] = cal.track_m, cal.wheel_radius_m
+        p[k.L_MU_AXLE] = 2.0 * cal.unsprung_mass_per_wheel_kg
+        p[k.L_HRC_F] = cal.roll_centre_height_front_m
+        p[k.L_HRC_R] = cal.roll_centre_height_rear_m
+        p[k.L_K_ROLL_F] = cal.roll_stiffness_front_nm_per_rad
+        p[k.L_K_ROLL_R] = cal.roll_stiffness_rear_nm_per_rad
+        p[k.L_FZ_MIN] = FZ_MIN_N
+        p[k.L_STATIC:k.L_STATIC + 4] = static_loads(cal)
+        self._p = p
+        self.beta = LoadLowPass(tau_s, period_s).beta
+        self.reset()
+
+    def reset(self) -> None:
+        self._y = np.zeros(4)
+        self._started = False
+
+    def apply(self, s: Sensors) -> np.ndarray:
+        """This period's filtered wheel loads (a new array, also the filter's state)."""
+        try:
+            y = self._kernel(self._kind, self._p, s.ax_mps2, s.ay_mps2, s.az_mps2, s.pitch_rad,
+                             s.susp_travel_m, s.wheel_load_n, self._y, self._started, self.beta)
+        except TypeError:
+            y = self._kernel(
+                self._kind, self._p, float(s.ax_mps2), float(s.ay_mps2), float(s.az_mps2),
+                float(s.pitch_rad), _c4(s.susp_travel_m), _c4(s.wheel_load_n), self._y,
+                self._started, self.beta,
+            )
+        self._y = y
+        self._started = True
+        return y

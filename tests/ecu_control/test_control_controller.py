@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 from dbc import limits
 from dbc.types import Sensors
 from ecu import Calibration, Controller, Options
-from ecu.controller import _ARRAY_RANGES, _SCALAR_RANGES
+from ecu.inputs import ARRAY_RANGES as _ARRAY_RANGES
+from ecu.inputs import SCALAR_RANGES as _SCALAR_RANGES
 from ecu.reference import YawRateReference
 
 CAL = Calibration.load("default")
