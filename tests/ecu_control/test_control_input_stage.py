@@ -300,3 +300,22 @@ def test_controller_with_the_readable_stages_gives_the_same_steps(opts: Options)
                 assert bits(va) == bits(vb), key
             else:
                 assert va == vb or (va != va and vb != vb), key
+
+
+ODD_SCALARS = [3, -2, True, np.bool_(False), np.float32(0.1), np.int64(-4), np.uint8(7),
+               np.float16(0.3), 2**63 + 5, 10**400, -(10**30), "0.5", " 2 ", "nan", "x", None,
+               1 + 0j, np.complex128(2.0), decimal.Decimal("0.1"), np.array(0.3), np.array([0.3])]
+
+
+@pytest.mark.parametrize("value", ODD_SCALARS, ids=repr)
+def test_odd_scalar_types_give_the_reference_result(value: object) -> None:
+    """Each oddly typed value alone in an otherwise clean frame: whichever path the compiled
+    stage takes (numba's own conversion or the general one), float(value) or a fault."""
+    fast, ref = InputStage(CAL), InputStageReference(CAL)
+    for name in SCALAR_NAMES:
+        s = Sensors(vx_mps=20.0, wheel_load_n=CAL.static_fz_n.copy())
+        object.__setattr__(s, name, value)
+        a, fa = fast.apply(copy.deepcopy(s))
+        b, fb = ref.apply(copy.deepcopy(s))
+        assert fa == fb, name
+        assert_frames_equal(a, b)
