@@ -10,7 +10,7 @@ Pure code, no I/O; the controller keeps its own time as cycle x period.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -63,6 +63,16 @@ class Diagnostics:
     sensor_faults: tuple[str, ...]  # sensor fields replaced by their last good value
     timing_us: dict[str, float] = field(default_factory=dict)
     errors: tuple[str, ...] = ()
+
+
+# the order Controller.step passes them in (positionally: cheaper than keywords)
+_DIAGNOSTICS_FIELDS = (
+    "cycle", "time_s", "demand", "achieved", "f_alloc", "fz_hat", "polygons", "solver_status",
+    "solver_iterations", "fallback", "e_y_m", "e_phi_rad", "e_vx_mps", "yaw_rate_ref_rad_s",
+    "s_m", "steer_target_rad", "slip_angle_rad", "sensor_faults", "timing_us", "errors",
+)
+if tuple(f.name for f in fields(Diagnostics)) != _DIAGNOSTICS_FIELDS:
+    raise ImportError("Diagnostics' fields moved: update Controller.step and _DIAGNOSTICS_FIELDS")
 
 
 @dataclass
@@ -215,31 +225,34 @@ class Controller:
         t6 = clock()
 
         self._f_prev = f
-        self._achieved = (float(achieved[0]), float(achieved[1]), float(achieved[2]))
+        a_x, a_y, a_z = achieved.tolist()
+        self._achieved = (a_x, a_y, a_z)
         self._last_demand = (mo.fx_n, mo.fy_n, mo.mz_nm)
         self._last_cmd = cmds
         self.cycle += 1
         us = 1e6
+        # positional, in the order of Diagnostics' fields (_DIAGNOSTICS_FIELDS guards it):
+        # a 20-keyword call costs three times as much
         diag = Diagnostics(
-            cycle=self.cycle - 1,
-            time_s=t_s,
-            demand=demand,
-            achieved=achieved,
-            f_alloc=f,
-            fz_hat=fz_hat,
-            polygons=res.polygons,
-            solver_status=int(res.status),
-            solver_iterations=int(res.iterations),
-            fallback=str(res.fallback),
-            e_y_m=mo.e_y_m,
-            e_phi_rad=mo.e_phi_rad,
-            e_vx_mps=mo.e_vx_mps,
-            yaw_rate_ref_rad_s=mo.yaw_rate_ref_rad_s,
-            s_m=mo.s_m,
-            steer_target_rad=np.array(road),
-            slip_angle_rad=alpha,
-            sensor_faults=faults,
-            timing_us={
+            self.cycle - 1,  # cycle
+            t_s,  # time_s
+            demand,
+            achieved,
+            f,  # f_alloc
+            fz_hat,
+            res.polygons,
+            int(res.status),  # solver_status
+            int(res.iterations),  # solver_iterations
+            str(res.fallback),
+            mo.e_y_m,
+            mo.e_phi_rad,
+            mo.e_vx_mps,
+            mo.yaw_rate_ref_rad_s,
+            mo.s_m,
+            np.array(road),  # steer_target_rad
+            alpha,  # slip_angle_rad
+            faults,  # sensor_faults
+            {  # timing_us
                 "sanitise": (t1 - t0) * us,
                 "loads": (t2 - t1) * us,
                 "motion": (t3 - t2) * us,
@@ -248,6 +261,6 @@ class Controller:
                 "limiter": (t6 - t5) * us,
                 "total": (t6 - t0) * us,
             },
-            errors=tuple(errors),
+            tuple(errors),
         )
-        return ControllerOutput(commands=cmds, diagnostics=diag)
+        return ControllerOutput(cmds, diag)

@@ -17,6 +17,7 @@ for bit (tests/ecu_control/test_control_input_stage.py).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from operator import itemgetter
 
 import numpy as np
@@ -179,6 +180,7 @@ class InputStageReference:
 
 
 _NAN4 = np.full(4, math.nan)
+_input_stage: Callable[..., int] = k.input_stage
 
 
 class InputStage:
@@ -235,11 +237,11 @@ class InputStage:
         try:
             # float scalars and contiguous float64 arrays go straight in; the compiled
             # call refuses anything else with TypeError before it runs
-            mask = k.input_stage(*self._get(sensors.__dict__), self.params, self.state,
-                                 self.hist, self.ints, self.scalars, self.arrays)
+            mask = _input_stage(*self._get(sensors.__dict__), self.params, self.state,
+                                self.hist, self.ints, self.scalars, self.arrays)
         except (AttributeError, KeyError, TypeError, ValueError, OverflowError):
-            mask = k.input_stage(*self._general(sensors), self.params, self.state,
-                                 self.hist, self.ints, self.scalars, self.arrays)
+            mask = _input_stage(*self._general(sensors), self.params, self.state,
+                                self.hist, self.ints, self.scalars, self.arrays)
         d = self.frame.__dict__
         d.update(zip(SCALAR_NAMES, self.scalars.tolist(), strict=True))
         d.update(self._views)
