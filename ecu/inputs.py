@@ -179,6 +179,14 @@ class InputStageReference:
         return self.slow.apply(self.conditioner.apply(s)), faults
 
 
+def _store_scalars(d: dict, v: list[float]) -> None:
+    """d[name] = v[i] for the scalars in SCALAR_NAMES' order (one unpacking: half the
+    cost of an update from a zip)."""
+    (d["ax_mps2"], d["ay_mps2"], d["az_mps2"], d["yaw_rate_rad_s"], d["roll_rate_rad_s"],
+     d["pitch_rate_rad_s"], d["roll_rad"], d["pitch_rad"], d["heading_rad"], d["vx_mps"],
+     d["vy_mps"], d["x_m"], d["y_m"]) = v
+
+
 _NAN4 = np.full(4, math.nan)
 _input_stage: Callable[..., int] = k.input_stage
 
@@ -243,7 +251,7 @@ class InputStage:
             mask = _input_stage(*self._general(sensors), self.params, self.state,
                                 self.hist, self.ints, self.scalars, self.arrays)
         d = self.frame.__dict__
-        d.update(zip(SCALAR_NAMES, self.scalars.tolist(), strict=True))
+        _store_scalars(d, self.scalars.tolist())
         d.update(self._views)
         faults = self._faults.get(mask)
         if faults is None:
