@@ -1,6 +1,6 @@
 """Mutation testing of the safety code with a small AST mutator; prints the mutation score.
 
-Why our own: a few hundred mutants of six small modules, each judged by the tests that are
+Why our own: a few hundred mutants of nine small modules, each judged by the tests that are
 meant to protect it, in a scratch copy of the repository (the shared working tree is never
 touched). Mutation operators: arithmetic operator swaps, comparison flips (< <=, > >=,
 == !=), boolean operator swap (and/or), ``not`` removal, integer/float constants +-1,
@@ -57,6 +57,13 @@ TARGETS: dict[str, tuple[list[str], set[str] | None]] = {
     "ecu/safety/monitor.py": (["tests/robustness/test_safety_boundaries.py", "tests/ecu_safety",
                                "tests/robustness/test_stateful_limiter_monitor.py"], None),
     "plant/intake.py": (["tests/plant_intake", "tests/dbc/test_dbc_periods.py"], None),
+    # the sensor sanitiser: its readable form, the compiled stage and the stage's wrapper
+    "ecu/inputs.py": (["tests/ecu_control/test_control_input_stage.py",
+                       "tests/ecu_control/test_control_controller.py"],
+                      {"apply", "_general", "_as_float", "_store_scalars"}),
+    "ecu/_step_kernel.py": (["tests/ecu_control/test_control_input_stage.py"],
+                            {"input_stage", "_complementary", "_lowpass", "_wrap",
+                             "moving_mean", "load_stage", "_clip", "wheel_speed_observer"}),
 }
 
 _ARITH = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult,
