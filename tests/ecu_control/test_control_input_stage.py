@@ -307,6 +307,7 @@ ODD_SCALARS = [3, -2, True, np.bool_(False), np.float32(0.1), np.int64(-4), np.u
                1 + 0j, np.complex128(2.0), decimal.Decimal("0.1"), np.array(0.3), np.array([0.3])]
 
 
+@pytest.mark.filterwarnings("ignore::numpy.exceptions.ComplexWarning")
 @pytest.mark.parametrize("value", ODD_SCALARS, ids=repr)
 def test_odd_scalar_types_give_the_reference_result(value: object) -> None:
     """Each oddly typed value alone in an otherwise clean frame: whichever path the compiled
