@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-import ecu._actuation_kernel as kernel
 import ecu.actuation as actuation
+import ecu.actuation._kernel as kernel
 import ecu.calibration as calibration
 import ecu.controller as controller
 from sil.rig import records

@@ -22,13 +22,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dbc.types import Commands
-from ecu import _actuation_kernel as kernel
 from ecu.actuation import (
     STATUS_ALPHA_ZEROED,
     STATUS_NONFINITE_COMMAND,
     Actuation,
     ActuationReference,
 )
+from ecu.actuation import _kernel as kernel
 from ecu.calibration import Calibration
 from ecu.controller import Controller
 from ecu.options import Options

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from dbc.types import Commands
-from ecu import _actuation_kernel as kernel
 from ecu.actuation import Actuation, ActuationReference, compensation_gain
+from ecu.actuation import _kernel as kernel
 from ecu.calibration import Calibration
 
 CAL = Calibration.load("default")

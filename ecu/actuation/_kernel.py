@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .tire import _slip_kernel
+from ecu.tire import _slip_kernel
 
 # cfg: float parameters
 P_OBSERVER_GAIN = 0
