@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,6 +14,7 @@ from plant.model import run
 from plant.params import VehicleParams
 from plant.sensors import MODES as SENSOR_MODES
 from plant.sensors import SensorModel
+from plant.stepped import SteppedPlant
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,7 @@ class PlantState:
     unsprung_z: np.ndarray
 
 
-class Plant:
+class Plant(SteppedPlant):
     """Nonlinear 4WID-4WIS vehicle, integrated at a fixed internal step ``dt``.
 
     Starts straight ahead at ``vx0`` in settled equilibrium: wheels rolling without
@@ -132,22 +132,9 @@ class Plant:
         self._mode = mode
         self._lag, self._rate = MODE_FLAGS[mode]
 
-    @property
-    def t(self) -> float:
-        return self._steps * self.dt
-
-    def command(self, torque_nm=None, steer_rad=None) -> None:
-        """Set actuator demands (4 each, FL FR RL RR), held until the next command."""
-        if torque_nm is not None:
-            self._dem_t[:] = _finite4(torque_nm, "torque_nm")
-        if steer_rad is not None:
-            self._dem_s[:] = _finite4(steer_rad, "steer_rad")
-
     def advance(self, duration_s: float) -> None:
         """Integrate ``duration_s`` (a whole number of internal steps)."""
-        n = round(duration_s / self.dt)
-        if n < 0 or abs(n * self.dt - duration_s) > 1e-9 * max(1.0, abs(duration_s)):
-            raise ValueError(f"duration {duration_s} is not a whole number of steps of {self.dt}")
+        n = self._whole_steps(duration_s)
         if n:
             run(self._s, self._p, self._dem_t, self._dem_s, self.mu, self._lag, self._rate,
                 self.dt, n, self._o)
@@ -380,11 +367,3 @@ def _copy_sensors(s: Sensors) -> Sensors:
         steer_rad=s.steer_rad.copy(), susp_travel_m=s.susp_travel_m.copy(),
         torque_nm=s.torque_nm.copy(), wheel_load_n=s.wheel_load_n.copy(),
     )
-
-
-def _finite4(v, name: str) -> np.ndarray:
-    a = np.asarray(v, dtype=float).reshape(-1)
-    # a finite sum proves every entry finite (NaN and inf propagate); else the exact test
-    if a.shape != (4,) or not (math.isfinite(sum(a.tolist())) or np.all(np.isfinite(a))):
-        raise ValueError(f"{name} must be 4 finite numbers, got {v!r}")
-    return a

@@ -35,6 +35,7 @@ from plant.params import VehicleParams
 from plant.sensors import MODES as SENSOR_MODES
 from plant.sensors import SensorModel
 from plant.sim import _copy_sensors
+from plant.stepped import SteppedPlant
 
 DEFAULT_STEP_S = 0.001
 
@@ -53,7 +54,7 @@ class FmuState:
     steer_actuator: np.ndarray
 
 
-class FmuPlant:
+class FmuPlant(SteppedPlant):
     """An FMI 2.0 co-simulation FMU as the plant, through a variable map."""
 
     def __init__(
@@ -133,22 +134,9 @@ class FmuPlant:
         self._closed = False
         self._read()
 
-    @property
-    def t(self) -> float:
-        return self._steps * self.dt
-
-    def command(self, torque_nm=None, steer_rad=None) -> None:
-        """Set actuator demands (4 each, FL FR RL RR), held until the next command."""
-        if torque_nm is not None:
-            self._dem_t[:] = _finite4(torque_nm, "torque_nm")
-        if steer_rad is not None:
-            self._dem_s[:] = _finite4(steer_rad, "steer_rad")
-
     def advance(self, duration_s: float) -> None:
         """Integrate ``duration_s`` (a whole number of steps ``dt``)."""
-        n = round(duration_s / self.dt)
-        if n < 0 or abs(n * self.dt - duration_s) > 1e-9 * max(1.0, abs(duration_s)):
-            raise ValueError(f"duration {duration_s} is not a whole number of steps of {self.dt}")
+        n = self._whole_steps(duration_s)
         if n == 0:
             return
         fmu = self._fmu
@@ -275,13 +263,6 @@ def _actuators_step(motor, brake, steer, dem_t, dem_s, omega, speed, p, dt, lag,
                                          rate)
         steer[i] = steer_step(steer[i], dem_s[i], p[L.P_S_MAX], p[L.P_S_RATE], p[L.P_TAU_S],
                               dt, lag, rate)
-
-
-def _finite4(v, name: str) -> np.ndarray:
-    a = np.asarray(v, dtype=float).reshape(-1)
-    if a.shape != (4,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be 4 finite numbers, got {v!r}")
-    return a
 
 
 __all__ = ["FmuPlant", "FmuState"]
