@@ -54,6 +54,9 @@ class CommandIntake:
         self.failsafe = False
         self.failsafe_entries = 0
         self.commands_applied = 0
+        # counts the changes of the demands (a frame applied, a fail-safe step): equal
+        # counts, equal demands
+        self.demand_version = 0
 
     def feed(self, msg: can.Message) -> bool:
         """Check one frame; returns True when it changed the actuator demands.
@@ -64,11 +67,39 @@ class CommandIntake:
         receiver's check, so a frame that fails any of them leaves the receiver's
         alive-counter reference, the rate reference and the demands as they were.
         Only a frame that passes all of them changes the demands of its own actuators.
+
+        The frame the receiver accepts within the limits is taken in one pass
+        (``CommandReceiver.accept_within_limits``); every other frame goes through
+        ``feed_reference``, which finds and counts its reason (tested equal to
+        ``feed_reference`` for every frame).
         """
-        signals = self._signals.get(msg.arbitration_id)
+        fid = msg.arbitration_id
+        signals = self._signals.get(fid)
         if signals is None:
             return False
         now = self.clock()
+        raw = self.receiver.accept_within_limits(msg, now, self._last_raw.get(fid),
+                                                 self._last_t.get(fid, now))
+        if raw is None:
+            return self.feed_reference(msg, now)
+        self._judging = (now, signals[0])
+        self._judged = raw
+        self._last_raw[fid] = raw
+        self._last_t[fid] = now
+        limits.apply_command_values(raw, signals[1], self.torque_nm, self.steer_rad)
+        self.last_valid_s = now
+        self.failsafe = False
+        self.commands_applied += 1
+        self.demand_version += 1
+        return True
+
+    def feed_reference(self, msg: can.Message, now: float | None = None) -> bool:
+        """``feed`` through the receiver's ``feed`` with the limits as its veto (readable;
+        the oracle of ``feed``). ``now``: the clock's time (None: read it)."""
+        signals = self._signals.get(msg.arbitration_id)
+        if signals is None:
+            return False
+        now = self.clock() if now is None else now
         self._judging = (now, signals[0])
         if not self.receiver.feed(msg, now=now, veto=self._judge).accepted:
             return False
@@ -80,6 +111,7 @@ class CommandIntake:
         self.last_valid_s = now
         self.failsafe = False
         self.commands_applied += 1
+        self.demand_version += 1
         return True
 
     def _judge(self, msg: can.Message) -> str | None:
@@ -118,4 +150,5 @@ class CommandIntake:
             step = limits.TORQUE_RATE_NM_PER_PERIOD * dt_s / limits.CONTROL_PERIOD_S
             magnitude = np.maximum(np.abs(self.torque_nm) - step, 0.0)
             self.torque_nm = np.sign(self.torque_nm) * magnitude
+            self.demand_version += 1
         return self.torque_nm, self.steer_rad
