@@ -380,7 +380,9 @@ class AfvConstraint(ConstraintSet):
         return kap, alp
 
     # -- ConstraintSet --------------------------------------------------------------------------
-    def kernel_inputs(self, inputs: ConstraintInputs | None) -> tuple:
+    def kernel_inputs(self, inputs: ConstraintInputs | None) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, float, float
+    ]:
         """The cycle's inputs as ``afv_kernel_guarded`` takes them, before mu: four
         contiguous float64 (4,) arrays and four floats (the kernel replaces non-finite
         values itself; only shape and type are fixed here)."""
@@ -392,7 +394,10 @@ class AfvConstraint(ConstraintSet):
                 float(inp.yaw_rate_rad_s), float(inp.period_s))
 
     @property
-    def kernel_arrays(self) -> tuple:
+    def kernel_arrays(self) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+    ]:
         """The kernel's arguments after mu: constants, wheel positions and the arrays it
         fills (slip points, half-planes, vertices, interior points, windows, flags)."""
         return (self._params, self.x_m, self.y_m, self._kappa, self._alpha, self.normals,

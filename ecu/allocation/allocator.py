@@ -234,8 +234,11 @@ class Allocator:
                            if type(cs).violation is ConstraintSet.violation else cs.violation)
         # the AFV set as it is (half-plane violation, identity finalize): its polygon, rows,
         # interior check and accepted result in one compiled call (``cycle_afv_rows``)
-        self._afv_rows = (type(cs) is AfvConstraint and self._identity_finalize
-                          and self._violation == self._halfplane_violation and not cs.iterative)
+        self._afv_rows: AfvConstraint | None = (
+            cs if (isinstance(cs, AfvConstraint) and type(cs) is AfvConstraint
+                   and self._identity_finalize
+                   and self._violation == self._halfplane_violation and not cs.iterative)
+            else None)
         self._poly_shape = (4, cs.rows_per_wheel, 2)
 
     # -- helpers --------------------------------------------------------------------------
@@ -286,11 +289,13 @@ class Allocator:
         self._solved_once = True
         cs = self.constraint
         qp = self.qp
-        if self._afv_rows:
+        afv = self._afv_rows
+        polys: np.ndarray | None
+        if afv is not None:
             # prepare, the rows, the interior check and (accepted) f and polygons at once
             f = np.empty(8)
             polys = np.empty(self._poly_shape)
-            found = cycle_afv_rows(*cs.kernel_inputs(inputs), mu, *cs.kernel_arrays,
+            found = cycle_afv_rows(*afv.kernel_inputs(inputs), mu, *afv.kernel_arrays,
                                    self._consts, v8, G, h, P, qp.exact_interior, qp.chol,
                                    qp.x, self._accept_tol, f, polys)
             if found == ROWS_ACCEPTED:

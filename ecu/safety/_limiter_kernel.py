@@ -23,7 +23,7 @@ TORQUE_LSB, STEER_LSB_DEG, RAD2DEG, DEG2RAD, TORQUE_CLIP, STEER_CLIP = 0, 1, 2, 
 
 
 @njit(cache=True)
-def _clamp(x: int, lo: int, hi: int) -> int:
+def _clamp(x: np.int64, lo: np.int64, hi: np.int64) -> np.int64:
     return lo if x < lo else hi if x > hi else x
 
 

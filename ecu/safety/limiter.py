@@ -73,7 +73,8 @@ def _demands(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The two demand arrays of ``apply(torque_nm, steer_rad)`` or ``apply(Commands(...))``."""
     if isinstance(torque_nm, Commands):
-        torque_nm, steer_rad = torque_nm.torque_nm, torque_nm.steer_rad
+        cmds = torque_nm
+        torque_nm, steer_rad = cmds.torque_nm, cmds.steer_rad
     if steer_rad is None:
         raise ValueError("steer_rad is required")
     return _as4(torque_nm, "torque_nm"), _as4(steer_rad, "steer_rad")
