@@ -66,7 +66,9 @@ I_SPLIT_TORQUE = 4
 I_AVERAGE_TORQUE = 5
 I_REVERSAL_TORQUE = 6  # horizon in periods, 0: off
 I_REVERSAL_STEER = 7
-N_SWITCHES = 8
+I_QUADRATIC_TORQUE = 8  # reversal target along the held aims' quadratic (0: mean rate)
+I_QUADRATIC_STEER = 9
+N_SWITCHES = 10
 
 # state rows
 S_EST_T = 0  # observer: torque actuator estimate
@@ -363,7 +365,42 @@ def _predict(x: float, u: float, r_i: float, torque: bool, params: np.ndarray) -
 
 
 @njit(cache=True)
-def _horizon_cost(u0: float, x0: float, t0: float, v: float, n: int, r_i: float,
+def _aim_prediction(aims: np.ndarray, n_aims: int, i: int, quadratic: bool
+                    ) -> tuple[float, float, float]:
+    """``ActuationReference.aim_prediction``: wheel i's target now, rate and
+    acceleration per period from the n_aims held aims (the newest and the mean rate, or
+    the least-squares quadratic in orthogonal polynomials)."""
+    m = n_aims
+    if not quadratic or m < 3:
+        k = m - 1
+        v = (aims[k, i] - aims[0, i]) / k if k > 0 else 0.0
+        return aims[k, i], v, 0.0
+    c = 0.5 * (m - 1)
+    s2 = 0.0
+    sy0 = 0.0
+    sy1 = 0.0
+    for k in range(m):
+        z = k - c
+        y = aims[k, i]
+        s2 = s2 + z * z
+        sy0 = sy0 + y
+        sy1 = sy1 + z * y
+    q = s2 / m
+    sp2 = 0.0
+    sy2 = 0.0
+    for k in range(m):
+        z = k - c
+        p2 = z * z - q
+        sp2 = sp2 + p2 * p2
+        sy2 = sy2 + p2 * aims[k, i]
+    b0 = sy0 / m
+    b1 = sy1 / s2
+    b2 = sy2 / sp2
+    return b0 + b1 * c + b2 * (c * c - q), b1 + 2.0 * b2 * c, 2.0 * b2
+
+
+@njit(cache=True)
+def _horizon_cost(u0: float, x0: float, t0: float, v: float, a: float, n: int, r_i: float,
                   torque: bool, params: np.ndarray) -> float:
     """``ActuationReference.steer_horizon_cost`` / ``torque_horizon_cost``."""
     x = _predict(x0, u0, r_i, torque, params)
@@ -372,6 +409,8 @@ def _horizon_cost(u0: float, x0: float, t0: float, v: float, n: int, r_i: float,
     prev = u0
     for j in range(1, n):
         t = t0 + j * v
+        if a != 0.0:
+            t = t + 0.5 * j * j * a
         u = _policy(x, t, prev, r_i, torque, params)
         x = _predict(x, u, r_i, torque, params)
         e = x - t
@@ -383,17 +422,16 @@ def _horizon_cost(u0: float, x0: float, t0: float, v: float, n: int, r_i: float,
 @njit(cache=True)
 def _keeps_direction(u: float, prev: float, step: float, x0: float, aims: np.ndarray,
                      n_aims: int, horizon: int, r_i: float, torque: bool, i: int,
-                     params: np.ndarray) -> bool:
+                     quadratic: bool, params: np.ndarray) -> bool:
     """The reversal rule: hold prev instead of u when u turns the command back against
     its last step and turning back does not bring the declared model closer to the
-    target (extrapolated at the held aims' mean rate) over ``horizon`` periods."""
+    target (extrapolated from the held aims, ``_aim_prediction``) over ``horizon``
+    periods."""
     if not ((u - prev) * step < 0.0):
         return False
-    m = n_aims - 1
-    aim = aims[m, i]
-    v = (aims[m, i] - aims[0, i]) / m if m > 0 else 0.0
-    turn = _horizon_cost(u, x0, aim, v, horizon, r_i, torque, params)
-    hold = _horizon_cost(prev, x0, aim, v, horizon, r_i, torque, params)
+    t0, v, a = _aim_prediction(aims, n_aims, i, quadratic)
+    turn = _horizon_cost(u, x0, t0, v, a, horizon, r_i, torque, params)
+    hold = _horizon_cost(prev, x0, t0, v, a, horizon, r_i, torque, params)
     return not turn < hold
 
 
@@ -467,7 +505,8 @@ def _commands(torque: np.ndarray, steer: np.ndarray, t_meas: np.ndarray,
             prev = last_t[i]
             u = _clip(u, prev - lt, prev + lt)
             if nt > 0 and _keeps_direction(u, prev, state[S_STEP_T, i], t_o, aims_t,
-                                           flags[F_AIMS_T], nt, r_i, True, i, cfg):
+                                           flags[F_AIMS_T], nt, r_i, True, i,
+                                           icfg[I_QUADRATIC_TORQUE] != 0, cfg):
                 u = prev
         tq_out[i] = u
         s_o = state[S_EST_S, i]
@@ -477,7 +516,8 @@ def _commands(torque: np.ndarray, steer: np.ndarray, t_meas: np.ndarray,
             prev = last_s[i]
             u = _clip(u, prev - ls, prev + ls)
             if ns > 0 and _keeps_direction(u, prev, state[S_STEP_S, i], s_o, aims_s,
-                                           flags[F_AIMS_S], ns, 0.0, False, i, cfg):
+                                           flags[F_AIMS_S], ns, 0.0, False, i,
+                                           icfg[I_QUADRATIC_STEER] != 0, cfg):
                 u = prev
         st_out[i] = u
 

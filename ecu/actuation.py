@@ -40,7 +40,10 @@
   brings the declared actuator model closer to the target, extrapolated at its own mean
   rate over the last N periods, over N periods of this layer's own rule
   (``*_horizon_cost``, ``keeps_direction``). Eq. (24) is the one-period inverse: N = 1 is
-  the rule's absence.
+  the rule's absence. With ``compensation_*_reversal_quadratic`` = 1 the target is
+  extrapolated instead along the least-squares quadratic through the last N + 1 targets
+  (``aim_prediction``): a target that keeps its direction but slows down is predicted to
+  slow down, not to run on, so the rule no longer turns back for it.
 """
 
 from __future__ import annotations
@@ -148,6 +151,9 @@ class ActuationReference:
         # horizons (periods) on which a command reversal is judged (keeps_direction)
         self.reversal_steer = max(0, int(cal.compensation_steer_reversal_periods))
         self.reversal_torque = max(0, int(cal.compensation_torque_reversal_periods))
+        # the target those horizons see: at the mean rate, or along a quadratic
+        self.quadratic_steer = bool(cal.compensation_steer_reversal_quadratic)
+        self.quadratic_torque = bool(cal.compensation_torque_reversal_quadratic)
         self.inverse_util_max = cal.inverse_util_max
         self.iw_over_r = cal.wheel_inertia_kgm2 / cal.wheel_radius_m
         # slip limiter: the slip ratios where the ECU's own (fitted brush) tire model is in
@@ -255,6 +261,44 @@ class ActuationReference:
         m = len(aims) - 1
         return (aims[-1][i] - aims[0][i]) / m if m > 0 else 0.0
 
+    @staticmethod
+    def aim_prediction(aims: list[list[float]], i: int, quadratic: bool
+                       ) -> tuple[float, float, float]:
+        """Wheel i's target now, its rate and its acceleration per period, from the held
+        targets (oldest first): the newest and the mean rate (``aim_rate``), no
+        acceleration; with ``quadratic`` and three or more targets, the least-squares
+        quadratic through them evaluated at the newest (``t_j = t_0 + j v + j^2 a / 2``).
+
+        The fit in orthogonal polynomials of z = k - (m - 1) / 2 (k = 0 .. m - 1, oldest
+        first): 1, z and z^2 - S2 / m with S2 = sum z^2 are orthogonal on the symmetric
+        points, so each coefficient is one projection, y ~ b0 + b1 z + b2 (z^2 - S2 / m).
+        """
+        m = len(aims)
+        if not quadratic or m < 3:
+            return aims[-1][i], ActuationReference.aim_rate(aims, i), 0.0
+        c = 0.5 * (m - 1)
+        s2 = 0.0
+        sy0 = 0.0
+        sy1 = 0.0
+        for k in range(m):
+            z = k - c
+            y = aims[k][i]
+            s2 = s2 + z * z
+            sy0 = sy0 + y
+            sy1 = sy1 + z * y
+        q = s2 / m
+        sp2 = 0.0
+        sy2 = 0.0
+        for k in range(m):
+            z = k - c
+            p2 = z * z - q
+            sp2 = sp2 + p2 * p2
+            sy2 = sy2 + p2 * aims[k][i]
+        b0 = sy0 / m
+        b1 = sy1 / s2
+        b2 = sy2 / sp2
+        return b0 + b1 * c + b2 * (c * c - q), b1 + 2.0 * b2 * c, 2.0 * b2
+
     def steer_policy(self, x: float, target: float, prev: float) -> float:
         """This layer's steering command from model state x: eq. (24) on the target
         clipped to the declared actuator rate, then the limiter's window around prev."""
@@ -268,16 +312,19 @@ class ActuationReference:
         u = self.compensate_torque(_clip(target, x - rt, x + rt), x, regen_nm)
         return _clip(u, prev - lt, prev + lt)
 
-    def steer_horizon_cost(self, u0: float, x0: float, t0: float, v: float, n: int
-                           ) -> float:
+    def steer_horizon_cost(self, u0: float, x0: float, t0: float, v: float, n: int,
+                           a: float = 0.0) -> float:
         """Sum of squared model errors over n periods: command u0 now, then this layer's
-        own policy against the target extrapolated at rate v (t0 + j v in period j)."""
+        own policy against the target extrapolated at rate v and acceleration a
+        (t0 + j v + j^2 a / 2 in period j)."""
         x = self.predict_steer(x0, u0)
         e = x - t0
         cost = e * e
         prev = u0
         for j in range(1, n):
             t = t0 + j * v
+            if a != 0.0:
+                t = t + 0.5 * j * j * a
             u = self.steer_policy(x, t, prev)
             x = self.predict_steer(x, u)
             e = x - t
@@ -286,7 +333,7 @@ class ActuationReference:
         return cost
 
     def torque_horizon_cost(self, u0: float, x0: float, t0: float, v: float, n: int,
-                            regen_nm: float) -> float:
+                            regen_nm: float, a: float = 0.0) -> float:
         """``steer_horizon_cost`` for a torque actuator (regenerative capacity held)."""
         x = self.predict_torque(x0, u0, regen_nm)
         e = x - t0
@@ -294,6 +341,8 @@ class ActuationReference:
         prev = u0
         for j in range(1, n):
             t = t0 + j * v
+            if a != 0.0:
+                t = t + 0.5 * j * j * a
             u = self.torque_policy(x, t, prev, regen_nm)
             x = self.predict_torque(x, u, regen_nm)
             e = x - t
@@ -536,9 +585,9 @@ class ActuationReference:
                 prev = float(last_cmd.torque_nm[i])
                 u = _clip(u, prev - lt, prev + lt)
                 if nt > 0 and (u - prev) * self._step_t[i] < 0.0:
-                    v = self.aim_rate(self._aims_t, i)
-                    turn = self.torque_horizon_cost(u, t_o[i], aim, v, nt, regen)
-                    hold = self.torque_horizon_cost(prev, t_o[i], aim, v, nt, regen)
+                    t0, v, acc = self.aim_prediction(self._aims_t, i, self.quadratic_torque)
+                    turn = self.torque_horizon_cost(u, t_o[i], t0, v, nt, regen, acc)
+                    hold = self.torque_horizon_cost(prev, t_o[i], t0, v, nt, regen, acc)
                     if self.keeps_direction(u, prev, self._step_t[i], turn, hold):
                         u = prev
             tq[i] = u
@@ -549,9 +598,9 @@ class ActuationReference:
                 prev = float(last_cmd.steer_rad[i])
                 u = _clip(u, prev - ls, prev + ls)
                 if ns > 0 and (u - prev) * self._step_s[i] < 0.0:
-                    v = self.aim_rate(self._aims_s, i)
-                    turn = self.steer_horizon_cost(u, s_o[i], aim, v, ns)
-                    hold = self.steer_horizon_cost(prev, s_o[i], aim, v, ns)
+                    t0, v, acc = self.aim_prediction(self._aims_s, i, self.quadratic_steer)
+                    turn = self.steer_horizon_cost(u, s_o[i], t0, v, ns, acc)
+                    hold = self.steer_horizon_cost(prev, s_o[i], t0, v, ns, acc)
                     if self.keeps_direction(u, prev, self._step_s[i], turn, hold):
                         u = prev
             st[i] = u
@@ -648,6 +697,8 @@ class Actuation(ActuationReference):
         sw[kn.I_AVERAGE_TORQUE] = lead_torque and self.torque_taps > 1
         sw[kn.I_REVERSAL_TORQUE] = self.reversal_torque
         sw[kn.I_REVERSAL_STEER] = self.reversal_steer
+        sw[kn.I_QUADRATIC_TORQUE] = self.quadratic_torque
+        sw[kn.I_QUADRATIC_STEER] = self.quadratic_steer
         self._switches = sw
         self._dummy4 = np.zeros(4)
         self._load_kernels()

@@ -150,6 +150,12 @@ class Calibration:
     # reversal eq. 24 asks for; ecu.actuation.ActuationReference.keeps_direction)
     compensation_steer_reversal_periods: int = 0
     compensation_torque_reversal_periods: int = 0
+    # how that target is extrapolated over the horizon: 0 at the held targets' mean rate,
+    # 1 along the least-squares quadratic through them (rate and acceleration; a target
+    # that keeps its direction but slows down is predicted as such; ecu.actuation
+    # .ActuationReference.aim_prediction)
+    compensation_steer_reversal_quadratic: int = 0
+    compensation_torque_reversal_quadratic: int = 0
     # highest utilisation |f| / (mu Fz_hat) the inverse tire turns into a slip angle
     inverse_util_max: float = 1.0
     # s, first-order low-pass of the wheel-load estimate (ecu.controller; 0: none)
@@ -294,7 +300,8 @@ _POSITIVE = {
 
 
 _FRACTION_BELOW_ONE = {"alloc_move_util_start"}
-_FRACTION = {"alloc_move_radial_share", "alloc_move_extrapolation"}
+_FRACTION = {"alloc_move_radial_share", "alloc_move_extrapolation",
+             "compensation_steer_reversal_quadratic", "compensation_torque_reversal_quadratic"}
 
 
 def _range_of(field_name: str) -> Range:

@@ -3,11 +3,12 @@
 Oracles: ``ActuationReference.step`` (the readable composition of eq. (4), the capped
 inverse tire, eq. (35)/(37), the slip limiter and eq. (24) in plain Python), stepped side
 by side with the compiled class over random sequences, for every option (steering ff /
-normal, compensation on / off, target splits, reversal horizons and taps at their off
-and on values, each declared actuator model, the motor's regenerative limit active and
-faded, the slip limiter in and out of its range, missing wheel speeds and last commands,
-non-finite forces, resets); a twin controller with the readable layer in a closed loop;
-and CPython's ``math.hypot`` for the kernel's ``py_hypot``. Equal bit for bit.
+normal, compensation on / off, target splits, reversal horizons, their quadratic target
+prediction and taps at their off and on values, each declared actuator model, the motor's
+regenerative limit active and faded, the slip limiter in and out of its range, missing
+wheel speeds and last commands, non-finite forces, resets); a twin controller with the
+readable layer in a closed loop; and CPython's ``math.hypot`` for the kernel's
+``py_hypot``. Equal bit for bit.
 """
 
 from __future__ import annotations
@@ -75,6 +76,8 @@ _OPTIONS = st.fixed_dictionaries({
     "torque_split_s": st.sampled_from([0.0, 0.01]),
     "steer_reversal": st.sampled_from([0, 1, 10]),
     "torque_reversal": st.sampled_from([0, 1, 4]),
+    "steer_quadratic": st.sampled_from([0, 1]),
+    "torque_quadratic": st.sampled_from([0, 1]),
     "taps": st.sampled_from([1, 2, 3]),
     "regen_fade_mps": st.sampled_from([0.0, 1.0, 5.0]),
     "observer_gain": st.sampled_from([0.0, 0.05, 1.0]),
@@ -90,6 +93,8 @@ def _calibration(o: dict) -> Calibration:
         compensation_torque_split_s=o["torque_split_s"],
         compensation_steer_reversal_periods=o["steer_reversal"],
         compensation_torque_reversal_periods=o["torque_reversal"],
+        compensation_steer_reversal_quadratic=o["steer_quadratic"],
+        compensation_torque_reversal_quadratic=o["torque_quadratic"],
         compensation_steer_taps=o["taps"], compensation_torque_taps=o["taps"],
         regen_fade_mps=o["regen_fade_mps"], actuator_observer_gain=o["observer_gain"],
         slip_control_gain_nm_s=o["slip_gain"],

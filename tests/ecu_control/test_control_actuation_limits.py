@@ -121,7 +121,7 @@ def test_two_period_horizon_cost_by_hand() -> None:
         got = ref.steer_horizon_cost(u0, x0, t0, v, 2)
         assert got == pytest.approx(want, rel=1e-12)
         params = Actuation(_lag_only())._params
-        assert kernel._horizon_cost(u0, x0, t0, v, 2, 0.0, False, params) == got
+        assert kernel._horizon_cost(u0, x0, t0, v, 0.0, 2, 0.0, False, params) == got
 
 
 def test_a_target_that_slows_for_one_period_is_held_not_turned_back() -> None:
