@@ -10,7 +10,8 @@ maneuvers, the max lateral error, the cones struck and the max yaw-rate error, f
 summary.json. The default
 runs are those of docs/control.md's chatter tables: the limit dlc, slalom, step yaw,
 dlc-gentle, circle, step yaw with load ``st`` and the limit dlc on seed 1; ``--runs``
-also takes further seeds (``dlc-seed2``, ``slalom-seed1``, ...).
+also takes further seeds (``dlc-seed2``, ``slalom-seed1``, ...) and ``dlc-ideal`` (the
+limit dlc with ``--actuators ideal``).
 """
 
 from __future__ import annotations
@@ -37,6 +38,10 @@ DEFAULT = tuple(RUNS)
 RUNS.update({f"dlc-seed{k}": ["dlc", "--seed", str(k)] for k in (2, 3)})
 RUNS.update({f"slalom-seed{k}": ["slalom", "--seed", str(k)] for k in (1, 2)})
 RUNS.update({f"step-yaw-seed{k}": ["step-yaw", "--seed", str(k)] for k in (1, 2)})
+RUNS.update({f"step-yaw-st-seed{k}": ["step-yaw", "--load", "st", "--seed", str(k)]
+             for k in (1, 2)})
+# a plant without actuator dynamics (the ECU declares none and compensates nothing)
+RUNS["dlc-ideal"] = ["dlc", "--actuators", "ideal"]
 CALIBRATION = Path(__file__).resolve().parents[1] / "ecu" / "calibration" / "default.toml"
 
 
@@ -79,8 +84,9 @@ def main() -> None:
             st = max(v for k, v in ch.items() if k.startswith("steer_"))
             cell = f"{100 * ch['worst']:.1f} % ({100 * tq:.1f} / {100 * st:.1f})"
             if s.get("max_lateral_error_m") is not None and n != "circle":
-                cell += (f", {s['max_lateral_error_m']:.3f} m, {s.get('cones_struck', 0)}, "
-                         f"{s['max_yaw_rate_error_deg_s']:.2f} deg/s")
+                cell += f", {s['max_lateral_error_m']:.3f} m, {s.get('cones_struck', 0)}"
+            if s.get("max_yaw_rate_error_deg_s") is not None:
+                cell += f", {s['max_yaw_rate_error_deg_s']:.2f} deg/s"
             cells.append(cell)
             print(f"{n}: {cell}", flush=True)
         print(f"| {' '.join(a.set) or 'shipped'} | " + " | ".join(cells) + " |")
