@@ -165,21 +165,27 @@ def test_keeps_direction_exact_boundaries() -> None:
 def test_shipped_limit_aware_keys_and_absent_keys_mean_none(preset: str,
                                                             tmp_path: Path) -> None:
     """The rules that pick the shipped values: the steering reversal horizon = the declared
-    steering lag in periods, rounded up (100 ms: 10), the torque split one period as the
-    steering's; the torque reversal rule is not shipped (measured without effect: the
-    torque reversals do not lean on the limiter). A calibration without the keys behaves
-    as before (0: no rule, no split)."""
+    steering lag in periods, rounded up (100 ms: 10), the torque one = the slower torque
+    actuator's (the friction brake, 60 ms: 6), both judged against the quadratic target
+    prediction (with the mean-rate one the torque rule was measured without effect), the
+    torque split one period as the steering's. A calibration without the keys behaves as
+    before (0: no rule, no split, the mean rate)."""
     cal = Calibration.load(preset)
     dT = cal.period_s
     assert cal.compensation_steer_reversal_periods == math.ceil(cal.tau_steer_s / dT - 1e-9)
-    assert cal.compensation_torque_reversal_periods == 0
+    slower = max(cal.tau_drive_s, cal.tau_brake_s)
+    assert cal.compensation_torque_reversal_periods == math.ceil(slower / dT - 1e-9)
+    assert (cal.compensation_steer_reversal_quadratic,
+            cal.compensation_torque_reversal_quadratic) == (1, 1)
     assert cal.compensation_torque_split_s == pytest.approx(dT)
     keys = ("compensation_steer_reversal_periods", "compensation_torque_reversal_periods",
-            "compensation_torque_split_s")
+            "compensation_torque_split_s", "compensation_steer_reversal_quadratic",
+            "compensation_torque_reversal_quadratic")
     src = (Path(__file__).parents[2] / "ecu" / "calibration" / f"{preset}.toml").read_text()
     lines = [ln for ln in src.splitlines(keepends=True) if not ln.startswith(keys)]
     path = tmp_path / f"{preset}_without.toml"
     path.write_text("".join(lines))
     bare = Calibration.load(path)
     assert (bare.compensation_steer_reversal_periods, bare.compensation_torque_reversal_periods,
-            bare.compensation_torque_split_s) == (0, 0, 0.0)
+            bare.compensation_torque_split_s, bare.compensation_steer_reversal_quadratic,
+            bare.compensation_torque_reversal_quadratic) == (0, 0, 0.0, 0, 0)
