@@ -38,7 +38,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -707,6 +707,57 @@ def _frame_decoder(name: str) -> Callable[[bytes | bytearray], tuple[int, tuple]
     return _compile(_decoder_source(spec_by_name(name)), f"decode_{name}")
 
 
+def _accept_source(spec: FrameSpec) -> str:
+    """Python source of ``CommandReceiver.accept_within_limits`` for one command message:
+    the frame checks of ``_frame_entry``, ``_decoder_source``'s E2E and decoding, the
+    acceptance rule of ``_take`` and ``dbc.limits.check_command_values`` unrolled with
+    the message's constants; returns None at the first rule the frame does not pass."""
+    from dbc import limits
+
+    n = spec.length
+    lines = [f"def accept_{spec.name}(rx, slot, msg, now, prev, t_prev):",
+             "    data = msg.data",
+             "    if (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id",
+             "            or (type(data) is not bytearray and type(data) is not bytes)",
+             f"            or len(data) != {n} or msg.dlc != {n}):",
+             "        return None"]
+    decoder = _decoder_source(spec).splitlines()[1:-1]  # body without its return
+    lines += [ln.replace("return 'crc'", "return None").replace("return 'counter'", "return None")
+              .replace("return 'range'", "return None") for ln in decoder]
+    timeout = repr(spec.timeout_s)
+    lines += ["    t_last = slot.t_last",
+              f"    if t_last is not None and now - t_last > {timeout} and not slot.stale_counted:",
+              "        return None",
+              "    t_ref = slot.t_ref",
+              f"    if t_ref is None or now - t_ref > {timeout}:",
+              "        return None",
+              "    ref = slot.counter",
+              "    if ref is None:",
+              "        return None",
+              f"    delta = (counter - ref) % {COUNTER_MODULO}",
+              f"    if delta == 0 or delta > {MAX_COUNTER_DELTA}:",
+              "        return None"]
+    k = len(spec.signals)
+    lims = limits.command_signal_limits([sig.name for sig in spec.signals])
+    for i, (max_raw, _) in enumerate(lims):
+        lines += [f"    if r{i} > {max_raw} or r{i} < {-max_raw}:", "        return None"]
+    lines += ["    if prev is not None:",
+              "        dt = now - t_prev",
+              f"        periods = max(1, round(dt / {limits.CONTROL_PERIOD_S!r})) "
+              "if _isfinite(dt) else 1"]
+    for i, (_, rate_raw) in enumerate(lims):
+        lines += [f"        rate = {rate_raw} * periods",
+                  f"        p = prev[{i}]",
+                  f"        if r{i} - p > rate or p - r{i} > rate:",
+                  "            return None"]
+    values = ", ".join(f"v{i}" for i in range(k))
+    lines += ["    slot.counter = counter", "    slot.t_ref = now", "    slot.t_last = now",
+              f"    slot.values = ({values},)", "    slot.stale_counted = False",
+              "    rx.accepted += 1",
+              f"    return ({', '.join(f'r{i}' for i in range(k))},)"]
+    return "\n".join(lines) + "\n"
+
+
 def _builder_source(specs: tuple[FrameSpec, ...], cls: str) -> str:
     """Python source of a function that assembles ``cls`` from the receive slots of
     ``specs`` (in order), None while any message has no valid frame yet: ``_fields``
@@ -966,7 +1017,9 @@ class _Receiver:
             entries.append(entry)
         status, counters, values = burst.decode(datas, kinds)
         take = self._take
+        clock = self._clock
         n_signals = burst.n_signals
+        accepted = 0
         for j, msg in enumerate(msgs):
             entry = entries[j]
             try:
@@ -975,8 +1028,28 @@ class _Receiver:
                     continue
                 verdict = status[j]
                 if verdict == _DECODED:
-                    take(msg, entry, counters[j], tuple(values[j][: n_signals[kinds[j]]]),
-                         now, None)
+                    counter = counters[j]
+                    vals = tuple(values[j][: n_signals[kinds[j]]])
+                    t = clock() if now is None else now
+                    # the frame _take accepts (no silence to count, no resync, a valid
+                    # counter step) taken here; any other through _take
+                    slot = entry[1]
+                    timeout_s = entry[0].timeout_s
+                    t_ref = slot.t_ref
+                    t_last = slot.t_last
+                    ref = slot.counter
+                    if (t_ref is not None and ref is not None and t - t_ref <= timeout_s
+                            and (t_last is None or slot.stale_counted
+                                 or t - t_last <= timeout_s)
+                            and 0 < (counter - ref) % COUNTER_MODULO <= MAX_COUNTER_DELTA):
+                        slot.counter = counter
+                        slot.t_ref = t
+                        slot.t_last = t
+                        slot.values = vals
+                        slot.stale_counted = False
+                        accepted += 1
+                    else:
+                        take(msg, entry, counter, vals, t, None)
                 elif verdict == _NOT_DECODED:
                     decoded = entry[2](msg.data)
                     if isinstance(decoded, str):
@@ -987,6 +1060,7 @@ class _Receiver:
                     self._reject(_BURST_REJECTS[verdict])
             except Exception:
                 self._reject("malformed")
+        self.accepted += accepted
 
     def stale(self, now: float | None = None) -> list[str]:
         """Names of messages with no valid frame within their timeout (or never)."""
@@ -1052,6 +1126,29 @@ class CommandReceiver(_Receiver):
     def value(self) -> Commands | None:
         """Commands from the latest valid frame of every command message; None until all seen."""
         return self._build(self._slot_list)
+
+    def accept_within_limits(self, msg: can.Message, now: float,
+                             prev: tuple[int, ...] | None, t_prev: float) -> tuple[int, ...] | None:
+        """``feed(msg, now, veto)`` in one pass for the frame it accepts with the raw-unit
+        limits as the veto (``dbc.limits.check_command_values`` against ``prev``, the
+        last accepted raw values of that ID, ``periods_between(now - t_prev)`` periods
+        ago): its raw integers, the receive state moved as ``feed`` moves it. None for
+        every other frame, with nothing changed or counted: the caller then ``feed``s it,
+        which finds and counts the reason. A standard data frame (bytes or bytearray) of
+        a command ID and its length, E2E and range valid, no silence to count, no resync
+        due, a valid counter step, within the limits: the frames ``feed`` accepts."""
+        entry = self._accepting.get(msg.arbitration_id)
+        if entry is None:
+            return None
+        try:
+            return entry[0](self, entry[1], msg, now, prev, t_prev)
+        except Exception:
+            return None
+
+    @cached_property
+    def _accepting(self) -> dict[int, tuple[Callable, _Slot]]:
+        return {s.frame_id: (_compile(_accept_source(s), f"accept_{s.name}"),
+                             self._by_id[s.frame_id][1]) for s in self._specs}
 
 
 class StatusReceiver(_Receiver):
