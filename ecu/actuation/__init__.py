@@ -40,7 +40,10 @@
   brings the declared actuator model closer to the target, extrapolated at its own mean
   rate over the last N periods, over N periods of this layer's own rule
   (``*_horizon_cost``, ``keeps_direction``). Eq. (24) is the one-period inverse: N = 1 is
-  the rule's absence.
+  the rule's absence. With ``compensation_*_reversal_quadratic`` = 1 the target is
+  extrapolated instead along the least-squares quadratic through the last N + 1 targets
+  (``aim_prediction``): a target that keeps its direction but slows down is predicted to
+  slow down, not to run on, so the rule no longer turns back for it.
 """
 
 from .compiled import Actuation

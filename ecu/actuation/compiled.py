@@ -96,6 +96,8 @@ class Actuation(ActuationReference):
         sw[kn.I_AVERAGE_TORQUE] = lead_torque and self.torque_taps > 1
         sw[kn.I_REVERSAL_TORQUE] = self.reversal_torque
         sw[kn.I_REVERSAL_STEER] = self.reversal_steer
+        sw[kn.I_QUADRATIC_TORQUE] = self.quadratic_torque
+        sw[kn.I_QUADRATIC_STEER] = self.quadratic_steer
         self._switches = sw
         self._dummy4 = np.zeros(4)
         self._load_kernels()
