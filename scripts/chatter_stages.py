@@ -23,20 +23,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import tempfile
-from pathlib import Path
 
 import numpy as np
+from lockstep_probe import add_run_options, headline, run
 
 import ecu.actuation as actuation
 import ecu.actuation._kernel as kernel
 import ecu.calibration as calibration
 import ecu.controller as controller
-from sil.rig import records
-from sil.rig.config import RunConfig
-from sil.rig.lockstep import run_lockstep
-from sil.rig.run import build_maneuver
-from sil.scenario.metrics import chatter_share, command_chatter, summarize
+from sil.scenario.metrics import chatter_share
 
 WHEELS = ("FL", "FR", "RL", "RR")
 LOG: dict[str, list[np.ndarray]] = {}
@@ -109,13 +104,8 @@ def _reversals(x: np.ndarray, thr: float) -> int:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("maneuver")
-    for opt in ("load", "constraint", "objective", "steering", "compensation", "actuators",
-                "sensors"):
-        ap.add_argument(f"--{opt}")
-    ap.add_argument("--seed", type=int, default=0)
+    add_run_options(ap)
     ap.add_argument("--wheel", choices=WHEELS)
-    ap.add_argument("--window-s", type=float, default=0.5)
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="override a calibration field (SI units, as in Calibration)")
     a = ap.parse_args()
@@ -126,19 +116,8 @@ def main() -> None:
     if fields:
         _override(fields)
     _instrument()
-    kw = {k: getattr(a, k) for k in ("load", "constraint", "objective", "steering",
-                                      "compensation", "actuators", "sensors")
-          if getattr(a, k) is not None}
-    cfg = RunConfig(maneuver=a.maneuver, mode="lockstep", seed=a.seed, **kw)
-    man = build_maneuver(cfg)
-    with tempfile.TemporaryDirectory() as d:
-        raw = run_lockstep(cfg, man.reference, man.duration_s, Path(d))
-    trace = records.build_trace(raw.plant_rows, raw.ecu_rows)
-    summ = summarize(man, trace)
-    ch = command_chatter(trace)
-    print(f"{a.maneuver} {kw} {fields}: max lateral error {summ.get('max_lateral_error_m')} m, "
-          f"cones {summ.get('cones_struck')}, worst chatter {100 * ch['worst']:.1f} % "
-          f"({ch['worst_signal']})")
+    cfg, kw, _trace, summ, ch = run(a)
+    print(headline(f"{a.maneuver} {kw} {fields}", summ, ch))
     L = {k: np.array(v) for k, v in LOG.items()}
     r = calibration.Calibration.load(cfg.ecu_calibration().name).wheel_radius_m
     steer_thr, tq_thr = math.radians(0.05), 5.0

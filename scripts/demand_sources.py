@@ -18,18 +18,12 @@ feed-forward parts in the window starting at T, which tells a smooth fast demand
 from __future__ import annotations
 
 import argparse
-import tempfile
-from pathlib import Path
 
 import numpy as np
+from lockstep_probe import add_run_options, headline, run
 
 import ecu.calibration as calibration
 import ecu.motion as motion
-from sil.rig import records
-from sil.rig.config import RunConfig
-from sil.rig.lockstep import run_lockstep
-from sil.rig.run import build_maneuver
-from sil.scenario.metrics import command_chatter, summarize
 
 LOG: list[list[float]] = []
 COLS = ("t", "x", "y", "heading", "vx", "vy", "yaw_rate", "fx", "fy", "mz", "e_y", "e_phi",
@@ -58,29 +52,13 @@ def _p2(x: np.ndarray) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("maneuver")
-    for opt in ("load", "constraint", "objective", "steering", "compensation", "actuators",
-                "sensors"):
-        ap.add_argument(f"--{opt}")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--window-s", type=float, default=0.5)
+    add_run_options(ap)
     ap.add_argument("--dump", type=float, metavar="T_S",
                     help="print the second differences in the window starting at T_S")
     a = ap.parse_args()
     _instrument()
-    kw = {k: getattr(a, k) for k in ("load", "constraint", "objective", "steering",
-                                      "compensation", "actuators", "sensors")
-          if getattr(a, k) is not None}
-    cfg = RunConfig(maneuver=a.maneuver, mode="lockstep", seed=a.seed, **kw)
-    man = build_maneuver(cfg)
-    with tempfile.TemporaryDirectory() as d:
-        raw = run_lockstep(cfg, man.reference, man.duration_s, Path(d))
-    trace = records.build_trace(raw.plant_rows, raw.ecu_rows)
-    summ = summarize(man, trace)
-    ch = command_chatter(trace)
-    print(f"{a.maneuver} {kw} seed {a.seed}: max lateral error "
-          f"{summ.get('max_lateral_error_m')} m, cones {summ.get('cones_struck')}, worst "
-          f"chatter {100 * float(ch['worst'] or 0.0):.1f} % ({ch['worst_signal']})")
+    cfg, kw, _trace, summ, ch = run(a)
+    print(headline(f"{a.maneuver} {kw} seed {a.seed}", summ, ch))
     L = {c: v for c, v in zip(COLS, np.array(LOG).T, strict=True)}
     cal = calibration.Calibration.load(cfg.ecu_calibration().name)
     m, lam = cal.mass_kg, cal.smc_lambda
