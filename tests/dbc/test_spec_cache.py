@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from dbc import codec, spec_cache
+from dbc import codec, spec, spec_cache
 
 
 @pytest.fixture()
@@ -17,7 +17,7 @@ def cache_env(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 
 def _sources() -> list[Path]:
-    return [codec.DBC_PATH, Path(codec.__file__)]
+    return [spec.DBC_PATH, Path(spec.__file__)]
 
 
 def test_cached_specs_equal_the_parsed_ones(cache_env: Path) -> None:

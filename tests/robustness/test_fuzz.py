@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from dbc import codec
+from dbc import _codegen, codec, receivers
 
 _PATH = Path(__file__).resolve().parents[2] / "scripts" / "fuzz.py"
 
@@ -45,7 +45,9 @@ def test_100k_hostile_frames_no_exception_no_accepted_corrupt_frame() -> None:
 def test_fuzzer_finds_a_receiver_that_accepts_counter_15(monkeypatch: pytest.MonkeyPatch) -> None:
     """The fuzzer can fail: with the invalid-counter check disabled it reports findings."""
     fuzz = _load()
-    monkeypatch.setattr(codec, "COUNTER_INVALID", 99)
+    # where the compiled decoders and the burst decoder look the value up
+    monkeypatch.setattr(_codegen, "COUNTER_INVALID", 99)
+    monkeypatch.setattr(receivers, "COUNTER_INVALID", 99)
     rep = fuzz.fuzz(5_000, seed=2, ecu=False)
     assert any("accepted a corrupt" in f for f in rep.findings)
 

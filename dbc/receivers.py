@@ -1,0 +1,478 @@
+"""Receivers: CAN frames -> the latest valid typed values, with E2E/range/freshness checks.
+
+Receiver rules (documented in docs/can.md):
+- reject reasons: "frame_type" (remote/error frame), "unknown_id" (extended ID or an ID
+  not in the DBC), "length", "crc", "counter" (invalid value 15, repeated, or a jump of more
+  than MAX_COUNTER_DELTA), "resync" (the frame only set the counter reference, see
+  below), "range" (a raw value outside the DBC [min|max]), "stale" (a
+  message went silent for longer than its timeout; counted once per silence), "malformed"
+  (anything else that made the frame unreadable). A known frame of the other direction is
+  ignored, counted in ``ignored``, not in ``rejects``.
+- counter: accept a forward step of 1..MAX_COUNTER_DELTA from the reference (the counter
+  of the last frame that was accepted or set the reference); a repeat or a jump is
+  rejected and leaves the reference (a rejected frame changes no receive state, so a
+  spoofer cannot make the real sender's next frame look out of sequence); a real sender
+  whose counter jumped is taken up again by the resync below once the reference is
+  older than the timeout.
+- a caller's own checks (``feed(..., veto=...)``, e.g. the actuator intake's limits)
+  run after the E2E checks and before any state moves: a vetoed frame changes nothing.
+- resync (AUTOSAR-like, two consecutive frames): at start, and whenever the reference is
+  older than the message's timeout (after a silence, or a stuck counter), a frame with a
+  valid CRC, range and counter value only sets the reference ("resync" reject); the next
+  frame is accepted only with a valid step from it. So a stuck or frozen sender is never
+  accepted, and a message is usable one frame after start-up.
+- freshness: a message is stale when its last accepted frame is older than
+  TIMEOUT_CYCLES x its GenMsgCycleTime.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from functools import cached_property
+from typing import Any, NamedTuple
+
+import can
+import numpy as np
+
+from dbc._codegen import (
+    _RAD_PER_DEG,
+    _accept_source,
+    _builder_source,
+    _compile,
+    _frame_decoder,
+)
+from dbc.e2e import COUNTER_INVALID, COUNTER_MODULO, CRC_STEP, CRC_XOR_OUT
+from dbc.spec import MAX_COUNTER_DELTA, FrameSpec, _spec_by_id, _specs
+from dbc.types import Commands, EcuMode, EcuStatus, Sensors
+
+
+class RxResult(NamedTuple):
+    """Outcome of feeding one frame: accepted, or the reject reason."""
+
+    accepted: bool
+    reason: str | None
+
+
+_OK = RxResult(True, None)
+
+
+class _Slot:
+    """Receive state of one message."""
+
+    __slots__ = ("counter", "stale_counted", "t_last", "t_ref", "values")
+
+    def __init__(self) -> None:
+        self.counter: int | None = None  # counter reference
+        self.t_ref: float | None = None  # when the reference was set (>= t_last)
+        self.t_last: float | None = None  # last accepted frame
+        self.values: tuple[float, ...] | None = None
+        self.stale_counted = False
+
+
+def _decode_reference(spec: FrameSpec, word: int) -> tuple[float, ...] | None:
+    """SI values of a frame's data signals from its little-endian integer, None when a raw
+    value lies outside the DBC [min|max] (readable; the oracle of the compiled decoders)."""
+    values = []
+    for sig in spec.signals:
+        r = (word >> sig.start) & ((1 << sig.length) - 1)
+        if sig.signed and r >> (sig.length - 1):
+            r -= 1 << sig.length
+        if r < sig.raw_min or r > sig.raw_max:
+            return None
+        v = r * sig.scale + sig.offset
+        values.append(math.radians(v) if sig.degrees else v)
+    return tuple(values)
+
+
+
+_DECODED, _NOT_DECODED = 0, 4  # dbc._kernels.DECODED, NOT_DECODED (tested equal)
+_BURST_REJECTS = {1: "crc", 2: "counter", 3: "range"}  # the kernel's other verdicts
+
+
+class _BurstDecoder:
+    """One direction's messages as the tables of the compiled burst decoder
+    (``dbc._kernels.decode_frames``), and its output arrays."""
+
+    def __init__(self, specs: tuple[FrameSpec, ...], by_id: dict | None = None) -> None:
+        from dbc import _kernels as K  # noqa: N812
+
+        sig_i: list[list[int]] = []
+        sig_f: list[list[float]] = []
+        msg: list[list[int]] = []
+        for spec in specs:
+            begin = len(sig_i)
+            for sig in spec.signals:
+                row = [0] * 6
+                row[K.DEC_RAW_MIN], row[K.DEC_RAW_MAX] = sig.raw_min, sig.raw_max
+                row[K.DEC_DEGREES] = int(sig.degrees)
+                row[K.DEC_START], row[K.DEC_LENGTH] = sig.start, sig.length
+                row[K.DEC_SIGNED] = int(sig.signed)
+                sig_i.append(row)
+                sig_f.append([float(sig.scale), float(sig.offset)])
+            msg.append([begin, len(sig_i), spec.length, spec.crc_register])
+        self.index = {s.frame_id: k for k, s in enumerate(specs)}
+        # per ID the receiver's (receive entry, message index, length)
+        self.table: dict[int, tuple] = {fid: (e, self.index[fid], e[0].length)
+                                        for fid, e in (by_id or {}).items()}
+        self.n_signals = tuple(len(s.signals) for s in specs)
+        self._kernel = K.decode_frames
+        self._sig_i = np.array(sig_i, dtype=np.int64).reshape(-1, 6)
+        self._sig_f = np.array(sig_f, dtype=np.float64).reshape(-1, 2)
+        self._msg = np.array(msg, dtype=np.int64)
+        self._crc_step = np.array(CRC_STEP, dtype=np.int64)
+        self._width = max(self.n_signals, default=0) or 1
+        self._alloc(16)
+
+    @classmethod
+    def for_specs(cls, specs: tuple[FrameSpec, ...], by_id: dict) -> _BurstDecoder | None:
+        """The decoder, or None when a message is not a classic frame of 64-bit signals
+        (those are decoded frame by frame)."""
+        if not specs or any(s.length > 8 or any(g.start + g.length > 64 or g.length > 62
+                                                for g in s.signals) for s in specs):
+            return None
+        return cls(specs, by_id)
+
+    def _alloc(self, n: int) -> None:
+        self._status = np.zeros(n, dtype=np.int64)
+        self._counters = np.zeros(n, dtype=np.int64)
+        self._values = np.zeros((n, self._width), dtype=np.float64)
+        self._kinds = np.zeros(n, dtype=np.int64)
+
+    def decode(self, datas: list, kinds: list[int]) -> tuple[list, list, list]:
+        """Verdicts, counters and value rows of the frames (``kinds[j]`` < 0: not decoded;
+        ``datas`` the bytes of the others, in order), as Python lists."""
+        n = len(kinds)
+        if not datas:
+            return [_NOT_DECODED] * n, [0] * n, [()] * n
+        if n > self._kinds.size:
+            self._alloc(2 * n)
+        k = self._kinds[:n]
+        k[:] = kinds
+        status, counters, values = self._status[:n], self._counters[:n], self._values[:n]
+        data = np.frombuffer(b"".join(datas), dtype=np.uint8)
+        self._kernel(data, k, self._sig_i, self._sig_f, self._msg, self._crc_step,
+                     int(CRC_XOR_OUT), COUNTER_INVALID, _RAD_PER_DEG, status, counters, values)
+        return status.tolist(), counters.tolist(), values.tolist()
+
+
+class _Receiver:
+    """Checks and keeps the latest valid value of every message of one direction."""
+
+    _kinds: tuple[str, ...] = ()
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        self._clock = clock
+        self._specs = tuple(s for k in self._kinds for s in _specs(k))
+        self._by_id = {s.frame_id: (s, _Slot(), _frame_decoder(s.name)) for s in self._specs}
+        self._slots = {s.name: self._by_id[s.frame_id][1] for s in self._specs}
+        self._slot_list = tuple(self._slots[s.name] for s in self._specs)
+        # (name, slot, timeout) per message, in DBC order: what stale() walks each cycle
+        self._freshness = tuple((s.name, self._slots[s.name], s.timeout_s) for s in self._specs)
+        self._known = _spec_by_id()
+        self._burst: _BurstDecoder | None = None  # built on the first feed_burst
+        self._burst_built = False
+        self.rejects: dict[str, int] = {}
+        self.ignored = 0
+        self.accepted = 0
+
+    def _reject(self, reason: str) -> RxResult:
+        self.rejects[reason] = self.rejects.get(reason, 0) + 1
+        return RxResult(False, reason)
+
+    def feed(
+        self,
+        msg: can.Message,
+        now: float | None = None,
+        veto: Callable[[can.Message], str | None] | None = None,
+    ) -> RxResult:
+        """Check one frame; keep its values if valid. Never raises.
+
+        ``veto`` is called on a frame that passed every E2E and range check (including a
+        frame that would only set the counter reference), before any state moves; a
+        reason it returns rejects the frame with that reason and leaves the receiver as
+        it was (not counted in ``rejects``: the caller counts its own reasons).
+        """
+        try:
+            return self._feed(msg, now, veto)
+        except Exception:  # hostile input must never escape as an exception
+            return self._reject("malformed")
+
+    def _feed(
+        self,
+        msg: can.Message,
+        now: float | None,
+        veto: Callable[[can.Message], str | None] | None = None,
+    ) -> RxResult:
+        entry = self._frame_entry(msg)
+        if isinstance(entry, str):
+            return self._not_taken(entry)
+        decoded = entry[2](msg.data)
+        if isinstance(decoded, str):
+            return self._reject(decoded)
+        counter, values = decoded
+        return self._take(msg, entry, counter, values, now, veto)
+
+    def _frame_entry(self, msg: can.Message) -> tuple[FrameSpec, _Slot, Callable] | str:
+        """The checks before decoding (frame type, ID, length): the message's receive
+        entry, or the reason the frame is not decoded (nothing counted yet)."""
+        if msg.is_error_frame or msg.is_remote_frame:
+            return "frame_type"
+        fid = msg.arbitration_id
+        if msg.is_extended_id:
+            return "unknown_id"
+        entry = self._by_id.get(fid)
+        if entry is None:
+            return "not_mine" if fid in self._known else "unknown_id"
+        length = entry[0].length
+        if len(msg.data) != length or msg.dlc != length:
+            return "length"
+        return entry
+
+    def _not_taken(self, reason: str) -> RxResult:
+        """Count a frame refused before decoding (a known ID of the other direction is
+        ignored, not rejected)."""
+        if reason == "not_mine":
+            self.ignored += 1
+            return RxResult(False, "not_mine")
+        return self._reject(reason)
+
+    def _take(
+        self,
+        msg: can.Message,
+        entry: tuple[FrameSpec, _Slot, Callable],
+        counter: int,
+        values: tuple[float, ...],
+        now: float | None,
+        veto: Callable[[can.Message], str | None] | None,
+    ) -> RxResult:
+        """Freshness, alive counter and resync of a frame that passed E2E and range."""
+        spec, slot, _ = entry
+        t = self._clock() if now is None else now
+        timeout_s = spec.timeout_s
+        if slot.t_last is not None and t - slot.t_last > timeout_s and not slot.stale_counted:
+            # A silence noticed (once per silence, stale() agrees): a fact about time, not
+            # about this frame, so it is counted whatever the frame's verdict.
+            slot.stale_counted = True
+            self._reject("stale")
+        resync = slot.t_ref is None or t - slot.t_ref > timeout_s
+        if not resync:
+            ref = slot.counter if slot.counter is not None else counter
+            delta = (counter - ref) % COUNTER_MODULO
+            if delta == 0 or delta > MAX_COUNTER_DELTA:
+                return self._reject("counter")  # repeat or jump: the reference stays
+        if veto is not None:
+            reason = veto(msg)
+            if reason is not None:
+                return RxResult(False, reason)
+        if resync:
+            slot.counter = counter  # resync: this frame is only the reference
+            slot.t_ref = t
+            return self._reject("resync")
+        slot.counter = counter
+        slot.t_ref = t
+        slot.t_last = t
+        slot.values = values
+        slot.stale_counted = False
+        self.accepted += 1
+        return _OK
+
+    def feed_burst(self, msgs: list[can.Message], now: float | None = None) -> None:
+        """``feed`` each frame of ``msgs`` in order (no veto), the E2E checks and decoding
+        of the whole burst in one compiled call: the same verdicts, counts (in the same
+        order) and state as frame by frame (tested equal). Never raises."""
+        if not self._burst_built:
+            self._burst = _BurstDecoder.for_specs(self._specs, self._by_id)
+            self._burst_built = True
+        burst = self._burst
+        if burst is None:
+            for msg in msgs:
+                self.feed(msg, now)
+            return
+        entries: list = []
+        kinds: list[int] = []
+        datas: list = []
+        table = burst.table
+        frame_entry = self._frame_entry
+        for msg in msgs:
+            # the common frame (a standard data frame of a known ID and its length) by one
+            # lookup; every other one through _frame_entry, which finds the reason
+            try:
+                row = table.get(msg.arbitration_id)
+                data = msg.data
+                common = not (row is None or msg.is_error_frame or msg.is_remote_frame
+                              or msg.is_extended_id or len(data) != row[2] or msg.dlc != row[2])
+            except Exception:
+                common = False
+            entry: Any
+            if common and row is not None:
+                entry = row[0]
+            else:
+                try:
+                    entry = frame_entry(msg)
+                    row = None if isinstance(entry, str) else table[entry[0].frame_id]
+                    data = msg.data
+                except Exception:
+                    entry = "malformed"
+                    row = None
+            if row is not None and (type(data) is bytearray or type(data) is bytes):
+                kinds.append(row[1])
+                datas.append(data)
+            else:
+                kinds.append(-1)
+            entries.append(entry)
+        status, counters, values = burst.decode(datas, kinds)
+        take = self._take
+        clock = self._clock
+        n_signals = burst.n_signals
+        accepted = 0
+        for j, msg in enumerate(msgs):
+            entry = entries[j]
+            try:
+                if type(entry) is str:
+                    self._not_taken(entry)
+                    continue
+                verdict = status[j]
+                if verdict == _DECODED:
+                    counter = counters[j]
+                    vals = tuple(values[j][: n_signals[kinds[j]]])
+                    t = clock() if now is None else now
+                    # the frame _take accepts (no silence to count, no resync, a valid
+                    # counter step) taken here; any other through _take
+                    slot = entry[1]
+                    timeout_s = entry[0].timeout_s
+                    t_ref = slot.t_ref
+                    t_last = slot.t_last
+                    ref = slot.counter
+                    if (t_ref is not None and ref is not None and t - t_ref <= timeout_s
+                            and (t_last is None or slot.stale_counted
+                                 or t - t_last <= timeout_s)
+                            and 0 < (counter - ref) % COUNTER_MODULO <= MAX_COUNTER_DELTA):
+                        slot.counter = counter
+                        slot.t_ref = t
+                        slot.t_last = t
+                        slot.values = vals
+                        slot.stale_counted = False
+                        accepted += 1
+                    else:
+                        take(msg, entry, counter, vals, t, None)
+                elif verdict == _NOT_DECODED:
+                    decoded = entry[2](msg.data)
+                    if isinstance(decoded, str):
+                        self._reject(decoded)
+                    else:
+                        take(msg, entry, decoded[0], decoded[1], now, None)
+                else:
+                    self._reject(_BURST_REJECTS[verdict])
+            except Exception:
+                self._reject("malformed")
+        self.accepted += accepted
+
+    def stale(self, now: float | None = None) -> list[str]:
+        """Names of messages with no valid frame within their timeout (or never)."""
+        t = self._clock() if now is None else now
+        out = []
+        for name, slot, timeout_s in self._freshness:
+            t_last = slot.t_last
+            if t_last is None or t - t_last > timeout_s:
+                out.append(name)
+                if t_last is not None and not slot.stale_counted:
+                    slot.stale_counted = True
+                    self.rejects["stale"] = self.rejects.get("stale", 0) + 1
+        return out
+
+    def last_rx_time(self, name: str) -> float | None:
+        """Clock time of the last accepted frame of message ``name`` (None if never)."""
+        return self._slots[name].t_last
+
+    def raw_values(self, name: str) -> tuple[float, ...] | None:
+        """Latest valid decoded values of one message, in signal order (SI units)."""
+        return self._slots[name].values
+
+    def _fields(self) -> dict[str, Any] | None:
+        out: dict[str, Any] = {}
+        for s in self._specs:
+            vals = self._slots[s.name].values
+            if vals is None:
+                return None
+            for sig, v in zip(s.signals, vals, strict=True):
+                if sig.index is None:
+                    out[sig.field] = v
+                else:
+                    arr = out.get(sig.field)
+                    if arr is None:
+                        arr = out[sig.field] = np.zeros(4)
+                    arr[sig.index] = v
+        return out
+
+
+class SensorReceiver(_Receiver):
+    """ECU side: checks sensor frames and assembles ``Sensors``."""
+
+    _kinds = ("sensor",)
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(clock)
+        self._build = _compile(_builder_source(self._specs, "Sensors"), "build_Sensors")
+
+    def value(self) -> Sensors | None:
+        """Sensors from the latest valid frame of every message; None until all seen."""
+        return self._build(self._slot_list)
+
+
+class CommandReceiver(_Receiver):
+    """Plant side: checks command frames and assembles ``Commands``."""
+
+    _kinds = ("command",)
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(clock)
+        self._build = _compile(_builder_source(self._specs, "Commands"), "build_Commands")
+
+    def value(self) -> Commands | None:
+        """Commands from the latest valid frame of every command message; None until all seen."""
+        return self._build(self._slot_list)
+
+    def accept_within_limits(self, msg: can.Message, now: float,
+                             prev: tuple[int, ...] | None, t_prev: float) -> tuple[int, ...] | None:
+        """``feed(msg, now, veto)`` in one pass for the frame it accepts with the raw-unit
+        limits as the veto (``dbc.limits.check_command_values`` against ``prev``, the
+        last accepted raw values of that ID, ``periods_between(now - t_prev)`` periods
+        ago): its raw integers, the receive state moved as ``feed`` moves it. None for
+        every other frame, with nothing changed or counted: the caller then ``feed``s it,
+        which finds and counts the reason. A standard data frame (bytes or bytearray) of
+        a command ID and its length, E2E and range valid, no silence to count, no resync
+        due, a valid counter step, within the limits: the frames ``feed`` accepts."""
+        entry = self._accepting.get(msg.arbitration_id)
+        if entry is None:
+            return None
+        try:
+            return entry[0](self, entry[1], msg, now, prev, t_prev)
+        except Exception:
+            return None
+
+    @cached_property
+    def _accepting(self) -> dict[int, tuple[Callable, _Slot]]:
+        return {s.frame_id: (_compile(_accept_source(s), f"accept_{s.name}"),
+                             self._by_id[s.frame_id][1]) for s in self._specs}
+
+
+class StatusReceiver(_Receiver):
+    """Logger side: checks the ECU status frame and decodes ``EcuStatus``."""
+
+    _kinds = ("status",)
+
+    def value(self) -> EcuStatus | None:
+        """The latest valid ECU status; None until received."""
+        f = self._fields()
+        if f is None:
+            return None
+        return EcuStatus(
+            cycle_counter=int(f["cycle_counter"]),
+            mode=EcuMode(int(f["mode"])),
+            overrun_count=int(f["overrun_count"]),
+            solver_status=int(f["solver_status"]),
+            solver_iterations=int(f["solver_iterations"]),
+            step_time_us=float(f["step_time_us"]),
+        )
