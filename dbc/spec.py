@@ -174,11 +174,19 @@ def resolve_specs() -> dict[str, tuple[FrameSpec, ...]]:
             for kind, mapping in _MAPS.items()}
 
 
+def spec_sources() -> list[Path]:
+    """The files the resolved specs are made from (the disk cache's key): the DBC, this
+    module (the specs' classes and their resolution) and ``dbc.e2e`` (the Data ID register)."""
+    from dbc import e2e
+
+    return [DBC_PATH, Path(__file__), Path(e2e.__file__)]
+
+
 @cache
 def _all_specs() -> dict[str, tuple[FrameSpec, ...]]:
     from dbc import spec_cache
 
-    return spec_cache.cached([DBC_PATH, Path(__file__)], resolve_specs)
+    return spec_cache.cached(spec_sources(), resolve_specs)
 
 
 def _specs(kind: str) -> tuple[FrameSpec, ...]:

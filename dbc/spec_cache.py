@@ -3,12 +3,13 @@
 Resolving ``vehicle.dbc`` into ``FrameSpec`` tuples needs cantools (its import and the parse
 cost about 60 ms of every start). The resolved specs are plain data, so they are pickled
 once under ``$SIL_CACHE_DIR/dbc`` (default ``~/.cache/fourwis-sil/dbc``), keyed by a SHA-256
-of the DBC file, the codec's source and cantools' DBC parser, so a change to any of them
-resolves afresh. An entry is written to a temporary file and renamed into place, carries a
-SHA-256 of its payload (a truncated or corrupt entry is ignored and rewritten), and the
-other entries of the folder are deleted on write (one DBC, one entry). ``$SIL_CACHE_MAX_MB``
-set to 0 turns the disk cache off, as for the maneuver cache. An unreadable or unwritable
-cache only costs the parse.
+of the files the specs are made from (``dbc.spec.spec_sources``: the DBC, ``dbc/spec.py``,
+``dbc/e2e.py``) and cantools' DBC parser, so a change to any of them resolves afresh. An
+entry is written to a temporary file and renamed into place, carries a SHA-256 of its
+payload (a truncated or corrupt entry is ignored and rewritten), and the other entries of
+the folder are deleted on write (one DBC, one entry). ``$SIL_CACHE_MAX_MB`` set to 0 turns
+the disk cache off, as for the maneuver cache. An unreadable or unwritable cache only
+costs the parse.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ def _parser_sources() -> list[Path]:
 
 
 def key(sources: list[Path]) -> str:
-    """SHA-256 over the given files (the DBC, the codec) and cantools' DBC parser."""
+    """SHA-256 over the given files (``dbc.spec.spec_sources``) and cantools' DBC parser."""
     h = hashlib.sha256()
     for path in [*sources, *_parser_sources()]:
         h.update(path.name.encode())

@@ -17,7 +17,7 @@ def cache_env(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 
 def _sources() -> list[Path]:
-    return [spec.DBC_PATH, Path(spec.__file__)]
+    return spec.spec_sources()
 
 
 def test_cached_specs_equal_the_parsed_ones(cache_env: Path) -> None:
@@ -88,3 +88,28 @@ def test_a_warm_start_does_not_import_cantools(cache_env: Path) -> None:
     runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                            text=True, check=True).stdout.strip() for _ in range(2)]
     assert runs == ["True", "False"]
+
+
+def test_the_key_covers_every_file_the_specs_are_made_from(tmp_path: Path) -> None:
+    """The specs are made by ``dbc.spec`` (their classes and resolution), with the Data ID
+    register of ``dbc.e2e``, from the DBC: a change to any of those files changes the key."""
+    import sys
+
+    from dbc import e2e
+
+    made_by = {Path(sys.modules[f.__module__].__file__ or "").resolve()
+               for f in (spec.resolve_specs, spec.FrameSpec, e2e.data_id_register)}
+    sources = spec.spec_sources()
+    assert made_by | {spec.DBC_PATH.resolve()} == {p.resolve() for p in sources}
+    copies = []
+    for p in sources:
+        c = tmp_path / p.name
+        c.write_bytes(p.read_bytes())
+        copies.append(c)
+    base = spec_cache.key(copies)
+    assert base == spec_cache.key(sources)  # the key is over names and contents
+    for c in copies:
+        original = c.read_bytes()
+        c.write_bytes(original + b"\n")
+        assert spec_cache.key(copies) != base, c.name
+        c.write_bytes(original)
