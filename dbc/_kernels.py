@@ -1,6 +1,6 @@
 """Compiled frame building: the sensor frames of one period from a flat value vector.
 
-The numba form of the codec's generated frame builders (``dbc.codec._encoder_source``
+The numba form of the codec's generated frame builders (``dbc._codegen._encoder_source``
 with saturation) for every due message at once: per signal the heading wrap
 (``math.remainder``), the finite check, degrees, scaling, saturation at the raw range,
 half-even rounding, the little-endian packing with the alive counter, then the E2E CRC.
@@ -93,7 +93,7 @@ def decode_frames(data: np.ndarray, kinds: np.ndarray, sig_i: np.ndarray, sig_f:
                   msg: np.ndarray, crc_step: np.ndarray, crc_xor_out: int,
                   counter_invalid: int, rad_per_deg: float, status: np.ndarray,
                   counters: np.ndarray, values: np.ndarray) -> None:
-    """The generated frame checks and decoders (``dbc.codec._decoder_source``) over a
+    """The generated frame checks and decoders (``dbc._codegen._decoder_source``) over a
     burst: frame ``j`` is message ``kinds[j]`` (< 0: not decoded, NOT_DECODED), its bytes
     the next ``length`` of ``data`` (the frames' bytes end to end). Per frame: the E2E CRC,
     the alive counter's invalid value, then each signal's raw range, in that order, as

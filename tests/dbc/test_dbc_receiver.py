@@ -2,7 +2,7 @@
 nothing raises.
 
 Oracles: crccheck's Crc8SaeJ1850 (independent of the codec's tabulated fast path) and the
-documented receiver rules of dbc/codec.py and docs/can.md (counter delta
+documented receiver rules of dbc/receivers.py and docs/can.md (counter delta
 1..MAX_COUNTER_DELTA, timeout TIMEOUT_CYCLES x cycle time, resync on two consecutive frames).
 """
 

@@ -2,7 +2,7 @@
 
 Oracle: the raw limits of Table I in CAN integers (dbc.limits): exactly at the limit is
 applied, one LSB beyond is rejected and counted; a corrupted frame is an E2E reject. The
-dbc receiver needs a counter reference first (resync rule of dbc/codec.py): each test
+dbc receiver needs a counter reference first (resync rule of dbc/receivers.py): each test
 starts with a reference frame of counter 14 that is not applied.
 """
 

@@ -52,7 +52,7 @@ MATRIX = {
     "sensor-replay:0.02:50": ("ignored and counted", lambda s: _ecu_rejects(s).get("counter", 0)
                               > 0 and not s["safe_state_entered"]),
     # a stuck counter is never accepted (after each timeout a stuck frame only sets the
-    # counter reference, dbc/codec.py resync rule), so the messages stay stale: SAFE
+    # counter reference, dbc/receivers.py resync rule), so the messages stay stale: SAFE
     "sensor-stuck:2.0:200": ("safe state (sensor timeout)", lambda s: s["safe_state_entered"]
                              and s["safe_state_reason"] == "sensor_timeout"
                              and _ecu_rejects(s).get("counter", 0) > 0

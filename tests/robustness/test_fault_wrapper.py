@@ -3,7 +3,7 @@ deterministically, at its exact time boundaries, and the dbc receivers react as 
 
 Oracles: the spec definitions in faults/__init__.py's docstring (counted by hand on a fixed frame
 sequence), the binomial distribution for random rates (4-sigma bounds), and the receiver
-rules of dbc/codec.py (counter delta, CRC) for the reactions.
+rules of dbc/receivers.py (counter delta, CRC) for the reactions.
 """
 
 from __future__ import annotations
@@ -154,7 +154,7 @@ def test_replay_adds_frame_at_least_age_old() -> None:
 
 
 def model_receiver(frames: list[tuple[float, int]], timeout_s: float) -> list[bool]:
-    """Independent model of the documented counter rules (dbc/codec.py docstring): accept
+    """Independent model of the documented counter rules (dbc/receivers.py docstring): accept
     a forward step 1..MAX_COUNTER_DELTA from the reference; reject a repeat or a jump
     (reference kept); when the reference is older than
     the timeout (or at start) the frame only sets it (resync)."""

@@ -1,6 +1,6 @@
 """Stateful property test of the dbc receivers: alive counter, timeout, resync, corruption.
 
-Oracle: a model of the receiver rules written from the dbc/codec.py docstring (accept a
+Oracle: a model of the receiver rules written from the dbc/receivers.py docstring (accept a
 forward counter step 1..MAX_COUNTER_DELTA; reject a repeat or a jump and keep the
 reference; stale after TIMEOUT_CYCLES x cycle time; when the counter reference is
 older than the timeout, or at start, a frame only sets the reference: resync), run
