@@ -16,6 +16,8 @@ import numpy as np
 
 import dbc
 from dbc import limits
+from dbc.codec import COUNTER_MODULO, command_specs
+from dbc.e2e import CRC_STEP, CRC_XOR_OUT
 from dbc.types import Commands, EcuStatus, Sensors
 from ecu.calibration import Calibration
 from ecu.controller import Controller, ControllerOutput, Diagnostics
@@ -24,6 +26,75 @@ from ecu.options import Options
 from ecu.reference import Reference
 from ecu.safety.feedback import CommandFeedbackMonitor, FeedbackConfig
 from ecu.safety.monitor import SafetyMonitor
+
+# can.Message's slots (python-can 4.x); when they are these, a frame's slots are stored
+# directly instead of calling the constructor
+_MESSAGE_SLOTS_KNOWN = frozenset(getattr(can.Message, "__slots__", ())) == frozenset((
+    "__weakref__", "arbitration_id", "bitrate_switch", "channel", "data", "dlc",
+    "error_state_indicator", "is_error_frame", "is_extended_id", "is_fd", "is_remote_frame",
+    "is_rx", "timestamp"))
+_RAW_INDEX_BASE = {"torque_nm": 0, "steer_rad": 4}  # the limiter's raw layout
+
+
+def _raw_encoder_source() -> str:
+    """Python source of ``encode_raw(raw, counters)``: the four command frames from the
+    limiter's eight raw references (torque FL..RR, then steering FL..RR) and the alive
+    counters, straight-line per frame with the DBC's constants in it. The same frames as
+    ``dbc.CommandEncoder.encode`` of the commands those raw values stand for, without the
+    SI -> raw conversion (tested equal); a raw value outside its signal's DBC range raises
+    ValueError as the encoder does."""
+    lines = ["def encode_raw(raw, counters):", "    out = []"]
+    for k, spec in enumerate(command_specs()):
+        lines.append(f"    word = counters[{k}] << 8")
+        for sig in spec.signals:
+            i = _RAW_INDEX_BASE[sig.field] + sig.index
+            lines += [f"    r = raw[{i}]",
+                      f"    if r > {sig.raw_max} or r < {sig.raw_min}:",
+                      f"        raise ValueError(f'{sig.name}: raw {{r!r}} outside the DBC "
+                      "range')",
+                      f"    word |= (r & {(1 << sig.length) - 1}) << {sig.start}"]
+        lines.append(f"    data = bytearray(word.to_bytes({spec.length}, 'little'))")
+        crc = str(spec.crc_register)
+        for b in range(1, spec.length):
+            lines.append(f"    c = CRC_STEP[{crc} ^ data[{b}]]")
+            crc = "c"
+        lines.append(f"    data[0] = {crc} ^ CRC_XOR_OUT")
+        if _MESSAGE_SLOTS_KNOWN:  # the constructor's slots stored directly (tested equal)
+            lines.append("    m = _new_object(_Message)")
+            lines += [f"    m.{name} = {value}" for name, value in (
+                ("timestamp", "0.0"), ("arbitration_id", spec.frame_id),
+                ("is_extended_id", False), ("is_remote_frame", False),
+                ("is_error_frame", False), ("channel", None), ("is_fd", False),
+                ("is_rx", True), ("bitrate_switch", False),
+                ("error_state_indicator", False), ("data", "data"), ("dlc", spec.length))]
+            lines.append("    out.append(m)")
+        else:
+            lines.append(f"    out.append(_Message(arbitration_id={spec.frame_id}, data=data, "
+                         f"is_extended_id=False, dlc={spec.length}, is_rx=True))")
+        lines.append(f"    counters[{k}] = (counters[{k}] + 1) % {COUNTER_MODULO}")
+    lines.append("    return out")
+    return "\n".join(lines) + "\n"
+
+
+class RawCommandEncoder:
+    """ECU side: the command frames from the limiter's raw references.
+
+    The limiter's commands are its raw references times the signals' LSB, so the
+    frames ``dbc.CommandEncoder`` builds from them carry exactly those raw values; this
+    encoder packs them directly (one alive counter per message, as the codec's)."""
+
+    def __init__(self) -> None:
+        self._counters = [0] * len(command_specs())
+        namespace: dict = {}
+        exec(compile(_raw_encoder_source(), "<ecu.node encode_raw>", "exec"),
+             {"CRC_STEP": CRC_STEP, "CRC_XOR_OUT": CRC_XOR_OUT, "_Message": can.Message,
+              "_new_object": object.__new__},
+             namespace)
+        self._encode = namespace["encode_raw"]
+
+    def encode(self, raw: list[int]) -> list[can.Message]:
+        """The four command frames, in DBC order, of the eight raw references."""
+        return self._encode(raw, self._counters)
 
 
 @dataclass
@@ -64,8 +135,9 @@ class EcuCore:
         self.reference = reference
         self.receiver = dbc.SensorReceiver(clock=clock)
         self.controller = Controller(cal, options)
-        self.command_encoder = dbc.CommandEncoder()
+        self.command_encoder = RawCommandEncoder()
         self.status_encoder = dbc.StatusEncoder()
+        self._status = EcuStatus()  # refilled every cycle (the encoder only reads it)
         self.monitor = SafetyMonitor()
         self.feedback = CommandFeedbackMonitor(feedback_config)
         self._command_ids = dbc.COMMAND_FRAME_IDS
@@ -170,16 +242,19 @@ class EcuCore:
             self._solver_status = int(diag.solver_status)
             self._solver_iterations = int(diag.solver_iterations)
 
-        command_frames = self.command_encoder.encode(commands) if commands is not None else []
+        # the commands are the limiter's raw references in SI: encode those integers
+        command_frames: list[can.Message] = []
+        if commands is not None:
+            limiter = self.controller.limiter
+            command_frames = self.command_encoder.encode(limiter.torque_raw + limiter.steer_raw)
         step_us = (time.perf_counter() - t_start) * 1e6
-        status = EcuStatus(
-            cycle_counter=self.counters.cycles % 65536,
-            mode=mode.bus_value,
-            overrun_count=min(self.counters.overruns, 255),
-            solver_status=self._solver_status,
-            solver_iterations=self._solver_iterations,
-            step_time_us=min(self._last_step_us, 65000.0),
-        )
+        status = self._status
+        status.cycle_counter = self.counters.cycles % 65536
+        status.mode = mode.bus_value
+        status.overrun_count = min(self.counters.overruns, 255)
+        status.solver_status = self._solver_status
+        status.solver_iterations = self._solver_iterations
+        status.step_time_us = min(self._last_step_us, 65000.0)
         status_frames = self.status_encoder.encode(status)
         self._last_step_us = step_us
         return CycleResult(command_frames, status_frames, mode, sensors, output, commands, step_us)
