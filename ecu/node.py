@@ -182,6 +182,7 @@ class EcuCore:
         monitor = CommandFeedbackMonitor(self.feedback.config)
         monitor.note_commands(np.zeros(4), np.zeros(4))
         monitor.check(np.zeros(4), np.zeros(4), 0.0)
+        monitor.note_and_check(np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), 0.0)
 
     def feed(self, msg: can.Message) -> None:
         """Hand one received frame to the receive checks (never raises). A frame with one
@@ -221,10 +222,13 @@ class EcuCore:
         inputs_ok, sensors = self._inputs_ok(now)
         if overrun_last_cycle:
             self.counters.overruns += 1
-        self.feedback.note_commands(self._sent_torque_nm, self._sent_steer_rad)
-        feedback = (self.feedback.check(sensors.torque_nm, sensors.steer_rad, now)
-                    if inputs_ok and sensors is not None else self._feedback_verdict)
-        self._feedback_verdict = feedback
+        if inputs_ok and sensors is not None:
+            feedback = self._feedback_verdict = self.feedback.note_and_check(
+                self._sent_torque_nm, self._sent_steer_rad, sensors.torque_nm, sensors.steer_rad,
+                now)
+        else:
+            self.feedback.note_commands(self._sent_torque_nm, self._sent_steer_rad)
+            feedback = self._feedback_verdict
         mode = self.modes.update(inputs_ok, overrun_last_cycle, feedback)
         self.counters.cycles += 1
         self.counters.mode_cycles[mode.value] = self.counters.mode_cycles.get(mode.value, 0) + 1

@@ -97,6 +97,22 @@ def _max_excess(ring: np.ndarray, rows: int, measured: np.ndarray) -> float:
     return np.nan if nan else worst
 
 
+@njit(cache=True)
+def _note_and_excess(torque_ring: np.ndarray, steer_ring: np.ndarray, k: int,
+                     sent_torque: np.ndarray, sent_steer: np.ndarray,
+                     torque: np.ndarray, steer: np.ndarray) -> tuple[float, float]:
+    """Store the commands sent as ring row ``k`` (mod its length), then ``_max_excess`` of
+    the torque and steering measurements over the rows filled: ``note_commands`` and the
+    two maxima of ``check`` in one compiled call (tested equal)."""
+    n = torque_ring.shape[0]
+    i = k % n
+    for w in range(4):
+        torque_ring[i, w] = sent_torque[w]
+        steer_ring[i, w] = sent_steer[w]
+    rows = k + 1 if k + 1 < n else n
+    return (_max_excess(torque_ring, rows, torque), _max_excess(steer_ring, rows, steer))
+
+
 OK, SUSPECT, FAULT = 0, 1, 2
 """Verdict levels: within tolerance (or not yet persistent); DEGRADED; SAFE."""
 
@@ -141,10 +157,25 @@ class CommandFeedbackMonitor:
 
     def check(self, torque_nm: np.ndarray, steer_rad: np.ndarray, now: float) -> int:
         """Judge one cycle's reported actuator values; returns OK, SUSPECT or FAULT."""
-        cfg = self.config
         rows = min(self._k, len(self._torque)) if self._k else 1
         t_max = _max_excess(self._torque, rows, np.asarray(torque_nm, dtype=float))
         s_max = _max_excess(self._steer, rows, np.asarray(steer_rad, dtype=float))
+        return self._judge(t_max, s_max, now)
+
+    def note_and_check(self, sent_torque_nm: np.ndarray, sent_steer_rad: np.ndarray,
+                       torque_nm: np.ndarray, steer_rad: np.ndarray, now: float) -> int:
+        """``note_commands(sent...)`` then ``check(torque_nm, steer_rad, now)`` by one
+        compiled call (tested equal)."""
+        t_max, s_max = _note_and_excess(
+            self._torque, self._steer, self._k,
+            np.asarray(sent_torque_nm, dtype=float), np.asarray(sent_steer_rad, dtype=float),
+            np.asarray(torque_nm, dtype=float), np.asarray(steer_rad, dtype=float))
+        self._k += 1
+        return self._judge(t_max, s_max, now)
+
+    def _judge(self, t_max: float, s_max: float, now: float) -> int:
+        """One cycle's verdict from its largest excesses (the persistence rules)."""
+        cfg = self.config
         self.max_torque_excess_nm = max(self.max_torque_excess_nm, t_max)
         self.max_steer_excess_rad = max(self.max_steer_excess_rad, s_max)
         # not (x <= tol) so a NaN report counts as a mismatch

@@ -186,3 +186,46 @@ def test_compiled_excess_equals_numpy_hull(rows: int, data) -> None:
     want = float(mon._excess(ring, measured).max())
     got = _max_excess(ring, rows, measured)
     assert (math.isnan(got) and math.isnan(want)) or got == want
+
+
+_value = st.one_of(st.floats(-2000.0, 2000.0), st.just(math.nan), st.just(math.inf))
+_wheels = st.lists(_value, min_size=4, max_size=4).map(np.array)
+_cycle = st.tuples(_wheels, _wheels, st.one_of(st.none(), st.tuples(_wheels, _wheels)))
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(1, 6), st.lists(_cycle, min_size=1, max_size=40))
+def test_note_and_check_equals_note_commands_then_check(window: int, cycles) -> None:
+    """Oracle: the readable pair ``note_commands`` + ``check`` on a second monitor, over
+    windows short enough to wrap, NaN and infinite values included."""
+    cfg = FeedbackConfig(window_cycles=window)
+    ref, fast = CommandFeedbackMonitor(cfg), CommandFeedbackMonitor(cfg)
+    for k, (sent_t, sent_s, measured) in enumerate(cycles):
+        ref.note_commands(sent_t, sent_s)
+        if measured is None:
+            fast.note_commands(sent_t, sent_s)
+            continue
+        want = ref.check(measured[0], measured[1], 0.01 * k)
+        assert fast.note_and_check(sent_t, sent_s, measured[0], measured[1], 0.01 * k) == want
+        for name in ("consecutive", "mismatch_cycles", "first_mismatch_s", "_k"):
+            assert getattr(fast, name) == getattr(ref, name), name
+        for name in ("max_torque_excess_nm", "max_steer_excess_rad"):
+            assert np.array_equal(getattr(fast, name), getattr(ref, name), equal_nan=True)
+        assert np.array_equal(fast._torque, ref._torque, equal_nan=True)
+        assert np.array_equal(fast._steer, ref._steer, equal_nan=True)
+
+
+@pytest.mark.parametrize(("offset", "verdict_count"), [(TOL_NM, 0), (TOL_NM + 0.01, 1)])
+def test_note_and_check_torque_tolerance_exact(offset: float, verdict_count: int) -> None:
+    """The fused call at the torque boundary: hull 200..300 Nm, 300 + 100 passes."""
+    mon = _mon(200.0)
+    measured = np.array([300.0 + offset, 250.0, 200.0, 200.0])
+    mon.note_and_check(np.full(4, 300.0), np.zeros(4), measured, np.zeros(4), 0.0)
+    assert mon.mismatch_cycles == verdict_count
+
+
+def test_note_and_check_persistence_safe_at_the_10th_cycle() -> None:
+    mon = _mon(0.0)
+    verdicts = [mon.note_and_check(np.zeros(4), np.zeros(4), np.full(4, TOL_NM + 1.0),
+                                   np.zeros(4), 0.0) for _ in range(10)]
+    assert verdicts == [OK, OK, SUSPECT] + [SUSPECT] * 6 + [FAULT]
