@@ -7,6 +7,7 @@ encoder and safety monitor.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -16,7 +17,7 @@ import numpy as np
 
 import dbc
 from dbc import limits
-from dbc.codec import COUNTER_MODULO, command_specs
+from dbc.codec import COUNTER_MODULO, command_specs, status_specs
 from dbc.e2e import CRC_STEP, CRC_XOR_OUT
 from dbc.types import Commands, EcuStatus, Sensors
 from ecu.calibration import Calibration
@@ -36,6 +37,38 @@ _MESSAGE_SLOTS_KNOWN = frozenset(getattr(can.Message, "__slots__", ())) == froze
 _RAW_INDEX_BASE = {"torque_nm": 0, "steer_rad": 4}  # the limiter's raw layout
 
 
+def _frame_lines(spec) -> list[str]:
+    """Source lines packing ``word`` into the frame ``m`` of ``spec``: bytes, E2E CRC
+    over bytes 1.., and the ``can.Message`` of a standard-ID data frame."""
+    lines = [f"    data = bytearray(word.to_bytes({spec.length}, 'little'))"]
+    crc = str(spec.crc_register)
+    for b in range(1, spec.length):
+        lines.append(f"    c = CRC_STEP[{crc} ^ data[{b}]]")
+        crc = "c"
+    lines.append(f"    data[0] = {crc} ^ CRC_XOR_OUT")
+    if _MESSAGE_SLOTS_KNOWN:  # the constructor's slots stored directly (tested equal)
+        lines.append("    m = _new_object(_Message)")
+        lines += [f"    m.{name} = {value}" for name, value in (
+            ("timestamp", "0.0"), ("arbitration_id", spec.frame_id),
+            ("is_extended_id", False), ("is_remote_frame", False),
+            ("is_error_frame", False), ("channel", None), ("is_fd", False),
+            ("is_rx", True), ("bitrate_switch", False),
+            ("error_state_indicator", False), ("data", "data"), ("dlc", spec.length))]
+    else:
+        lines.append(f"    m = _Message(arbitration_id={spec.frame_id}, data=data, "
+                     f"is_extended_id=False, dlc={spec.length}, is_rx=True)")
+    return lines
+
+
+def _compile_builder(source: str, name: str):
+    """Compile a generated frame builder with the names it uses."""
+    namespace: dict = {}
+    exec(compile(source, f"<ecu.node {name}>", "exec"),
+         {"CRC_STEP": CRC_STEP, "CRC_XOR_OUT": CRC_XOR_OUT, "_Message": can.Message,
+          "_new_object": object.__new__, "_isfinite": math.isfinite}, namespace)
+    return namespace[name]
+
+
 def _raw_encoder_source() -> str:
     """Python source of ``encode_raw(raw, counters)``: the four command frames from the
     limiter's eight raw references (torque FL..RR, then steering FL..RR) and the alive
@@ -53,26 +86,45 @@ def _raw_encoder_source() -> str:
                       f"        raise ValueError(f'{sig.name}: raw {{r!r}} outside the DBC "
                       "range')",
                       f"    word |= (r & {(1 << sig.length) - 1}) << {sig.start}"]
-        lines.append(f"    data = bytearray(word.to_bytes({spec.length}, 'little'))")
-        crc = str(spec.crc_register)
-        for b in range(1, spec.length):
-            lines.append(f"    c = CRC_STEP[{crc} ^ data[{b}]]")
-            crc = "c"
-        lines.append(f"    data[0] = {crc} ^ CRC_XOR_OUT")
-        if _MESSAGE_SLOTS_KNOWN:  # the constructor's slots stored directly (tested equal)
-            lines.append("    m = _new_object(_Message)")
-            lines += [f"    m.{name} = {value}" for name, value in (
-                ("timestamp", "0.0"), ("arbitration_id", spec.frame_id),
-                ("is_extended_id", False), ("is_remote_frame", False),
-                ("is_error_frame", False), ("channel", None), ("is_fd", False),
-                ("is_rx", True), ("bitrate_switch", False),
-                ("error_state_indicator", False), ("data", "data"), ("dlc", spec.length))]
-            lines.append("    out.append(m)")
-        else:
-            lines.append(f"    out.append(_Message(arbitration_id={spec.frame_id}, data=data, "
-                         f"is_extended_id=False, dlc={spec.length}, is_rx=True))")
+        lines += _frame_lines(spec)
+        lines.append("    out.append(m)")
         lines.append(f"    counters[{k}] = (counters[{k}] + 1) % {COUNTER_MODULO}")
     lines.append("    return out")
+    return "\n".join(lines) + "\n"
+
+
+_STATUS_ARGS = ("cycle_counter", "mode", "overrun_count", "solver_status",
+                "solver_iterations", "step_time_us")  # the EcuStatus fields, in its order
+_STATUS_INT_FIELDS = frozenset(_STATUS_ARGS[:5])
+
+
+def _status_encoder_source() -> str:
+    """Python source of ``encode_status(cycle_counter, mode, overrun_count, solver_status,
+    solver_iterations, step_time_us, counter)``: the status frame from the ints the core
+    holds (and the step time in us), each saturated at its signal's DBC range as
+    ``dbc.StatusEncoder`` saturates (cycle counter wrapped at 65536), without the per-signal
+    float round trip of the integer fields (tested equal)."""
+    (spec,) = status_specs()
+    args = ", ".join(_STATUS_ARGS)
+    lines = [f"def encode_status({args}, counter):", "    word = counter << 8"]
+    for sig in spec.signals:
+        x = sig.field
+        lo, hi = sig.raw_min, sig.raw_max
+        if sig.field in _STATUS_INT_FIELDS and sig.scale == 1 and sig.offset == 0:
+            if sig.field == "cycle_counter":
+                lines.append(f"    {x} = {x} % 65536")
+            lines += [f"    r = {hi} if {x} >= {hi} else ({lo} if {x} <= {lo} else int({x}))"]
+        else:
+            lines += [f"    v = float({x})",
+                      "    if not _isfinite(v):",
+                      f"        raise ValueError(f'{sig.name}: non-finite value {{v!r}} is "
+                      "never encoded')",
+                      f"    q = v / {sig.scale!r}" if sig.offset == 0 else
+                      f"    q = (v - {sig.offset!r}) / {sig.scale!r}",
+                      f"    r = {hi} if q >= {hi} else ({lo} if q <= {lo} else round(q))"]
+        lines.append(f"    word |= (r & {(1 << sig.length) - 1}) << {sig.start}")
+    lines += _frame_lines(spec)
+    lines.append("    return m")
     return "\n".join(lines) + "\n"
 
 
@@ -85,16 +137,28 @@ class RawCommandEncoder:
 
     def __init__(self) -> None:
         self._counters = [0] * len(command_specs())
-        namespace: dict = {}
-        exec(compile(_raw_encoder_source(), "<ecu.node encode_raw>", "exec"),
-             {"CRC_STEP": CRC_STEP, "CRC_XOR_OUT": CRC_XOR_OUT, "_Message": can.Message,
-              "_new_object": object.__new__},
-             namespace)
-        self._encode = namespace["encode_raw"]
+        self._encode = _compile_builder(_raw_encoder_source(), "encode_raw")
 
     def encode(self, raw: list[int]) -> list[can.Message]:
         """The four command frames, in DBC order, of the eight raw references."""
         return self._encode(raw, self._counters)
+
+
+class IntStatusEncoder:
+    """ECU side: the status frame from the core's integers and step time (its alive
+    counter as ``dbc.StatusEncoder``'s)."""
+
+    def __init__(self) -> None:
+        self._counter = 0
+        self._encode = _compile_builder(_status_encoder_source(), "encode_status")
+
+    def encode(self, cycle_counter: int, mode: int, overrun_count: int, solver_status: int,
+               solver_iterations: int, step_time_us: float) -> list[can.Message]:
+        """The status frame (one element)."""
+        c = self._counter
+        self._counter = (c + 1) % COUNTER_MODULO
+        return [self._encode(cycle_counter, mode, overrun_count, solver_status,
+                             solver_iterations, step_time_us, c)]
 
 
 @dataclass
@@ -136,8 +200,7 @@ class EcuCore:
         self.receiver = dbc.SensorReceiver(clock=clock)
         self.controller = Controller(cal, options)
         self.command_encoder = RawCommandEncoder()
-        self.status_encoder = dbc.StatusEncoder()
-        self._status = EcuStatus()  # refilled every cycle (the encoder only reads it)
+        self.status_encoder = IntStatusEncoder()
         self.monitor = SafetyMonitor()
         self.feedback = CommandFeedbackMonitor(feedback_config)
         self._command_ids = dbc.COMMAND_FRAME_IDS
@@ -252,14 +315,9 @@ class EcuCore:
             limiter = self.controller.limiter
             command_frames = self.command_encoder.encode(limiter.torque_raw + limiter.steer_raw)
         step_us = (time.perf_counter() - t_start) * 1e6
-        status = self._status
-        status.cycle_counter = self.counters.cycles % 65536
-        status.mode = mode.bus_value
-        status.overrun_count = min(self.counters.overruns, 255)
-        status.solver_status = self._solver_status
-        status.solver_iterations = self._solver_iterations
-        status.step_time_us = min(self._last_step_us, 65000.0)
-        status_frames = self.status_encoder.encode(status)
+        status_frames = self.status_encoder.encode(
+            self.counters.cycles % 65536, mode.bus_value, min(self.counters.overruns, 255),
+            self._solver_status, self._solver_iterations, min(self._last_step_us, 65000.0))
         self._last_step_us = step_us
         return CycleResult(command_frames, status_frames, mode, sensors, output, commands, step_us)
 

@@ -7,6 +7,8 @@ Oracle: ``dbc.CommandEncoder`` of the SI commands the limiter's raw references s
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -14,10 +16,10 @@ from hypothesis import strategies as st
 
 import dbc
 from dbc import limits
-from dbc.codec import command_specs
-from dbc.types import Commands, EcuStatus
+from dbc.codec import command_specs, status_specs
+from dbc.types import Commands, EcuMode, EcuStatus
 from ecu.modes import Mode
-from ecu.node import RawCommandEncoder
+from ecu.node import IntStatusEncoder, RawCommandEncoder
 from tests.ecu_runtime.test_node import make_core, run_cycles
 
 SLOTS = ("timestamp", "arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame",
@@ -88,3 +90,39 @@ def test_core_frames_equal_the_codec_encoders_of_each_cycle() -> None:
         same_frames(ref_status.encode(status), res.status_frames)
         last_step_us = res.step_us
     assert results[-1][0].mode is Mode.NORMAL
+
+
+_int = st.integers(-(2**40), 2**40)
+_step_us = st.one_of(st.floats(-1e7, 1e7), st.integers(-10**6, 10**6))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(_int, st.sampled_from(list(EcuMode)) | _int, _int, _int, _int,
+                          _step_us), min_size=1, max_size=20))
+def test_int_status_encoder_equals_codec_status_encoder(rows) -> None:
+    """Every field saturated (cycle counter wrapped) as dbc.StatusEncoder does, incl. the
+    exact range edges hypothesis reaches and far beyond."""
+    ref, fast = dbc.StatusEncoder(), IntStatusEncoder()
+    for row in rows * 2:
+        same_frames(ref.encode(EcuStatus(*row)), fast.encode(*row))
+
+
+@pytest.mark.parametrize("field", range(6))
+def test_int_status_encoder_at_each_signal_edge(field: int) -> None:
+    sig = {s.field: s for s in status_specs()[0].signals}[
+        ("cycle_counter", "mode", "overrun_count", "solver_status", "solver_iterations",
+         "step_time_us")[field]]
+    scale = sig.scale
+    for raw in (sig.raw_min - 1, sig.raw_min, sig.raw_max, sig.raw_max + 1):
+        for v in ((raw * scale, (raw + 0.5) * scale, (raw - 0.5) * scale) if field == 5
+                  else (raw,)):
+            row = [0, 0, 0, 0, 0, 0.0]
+            row[field] = v
+            same_frames(dbc.StatusEncoder().encode(EcuStatus(*row)),
+                        IntStatusEncoder().encode(*row))
+
+
+def test_int_status_encoder_refuses_a_non_finite_step_time() -> None:
+    for v in (math.nan, math.inf):
+        with pytest.raises(ValueError, match="StepTime"):
+            IntStatusEncoder().encode(0, 0, 0, 0, 0, v)
