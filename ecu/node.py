@@ -7,6 +7,7 @@ encoder and safety monitor.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -16,6 +17,8 @@ import numpy as np
 
 import dbc
 from dbc import limits
+from dbc.codec import COUNTER_MODULO, command_specs, status_specs
+from dbc.e2e import CRC_STEP, CRC_XOR_OUT
 from dbc.types import Commands, EcuStatus, Sensors
 from ecu.calibration import Calibration
 from ecu.controller import Controller, ControllerOutput, Diagnostics
@@ -24,6 +27,138 @@ from ecu.options import Options
 from ecu.reference import Reference
 from ecu.safety.feedback import CommandFeedbackMonitor, FeedbackConfig
 from ecu.safety.monitor import SafetyMonitor
+
+# can.Message's slots (python-can 4.x); when they are these, a frame's slots are stored
+# directly instead of calling the constructor
+_MESSAGE_SLOTS_KNOWN = frozenset(getattr(can.Message, "__slots__", ())) == frozenset((
+    "__weakref__", "arbitration_id", "bitrate_switch", "channel", "data", "dlc",
+    "error_state_indicator", "is_error_frame", "is_extended_id", "is_fd", "is_remote_frame",
+    "is_rx", "timestamp"))
+_RAW_INDEX_BASE = {"torque_nm": 0, "steer_rad": 4}  # the limiter's raw layout
+
+
+def _frame_lines(spec) -> list[str]:
+    """Source lines packing ``word`` into the frame ``m`` of ``spec``: bytes, E2E CRC
+    over bytes 1.., and the ``can.Message`` of a standard-ID data frame."""
+    lines = [f"    data = bytearray(word.to_bytes({spec.length}, 'little'))"]
+    crc = str(spec.crc_register)
+    for b in range(1, spec.length):
+        lines.append(f"    c = CRC_STEP[{crc} ^ data[{b}]]")
+        crc = "c"
+    lines.append(f"    data[0] = {crc} ^ CRC_XOR_OUT")
+    if _MESSAGE_SLOTS_KNOWN:  # the constructor's slots stored directly (tested equal)
+        lines.append("    m = _new_object(_Message)")
+        lines += [f"    m.{name} = {value}" for name, value in (
+            ("timestamp", "0.0"), ("arbitration_id", spec.frame_id),
+            ("is_extended_id", False), ("is_remote_frame", False),
+            ("is_error_frame", False), ("channel", None), ("is_fd", False),
+            ("is_rx", True), ("bitrate_switch", False),
+            ("error_state_indicator", False), ("data", "data"), ("dlc", spec.length))]
+    else:
+        lines.append(f"    m = _Message(arbitration_id={spec.frame_id}, data=data, "
+                     f"is_extended_id=False, dlc={spec.length}, is_rx=True)")
+    return lines
+
+
+def _compile_builder(source: str, name: str):
+    """Compile a generated frame builder with the names it uses."""
+    namespace: dict = {}
+    exec(compile(source, f"<ecu.node {name}>", "exec"),
+         {"CRC_STEP": CRC_STEP, "CRC_XOR_OUT": CRC_XOR_OUT, "_Message": can.Message,
+          "_new_object": object.__new__, "_isfinite": math.isfinite}, namespace)
+    return namespace[name]
+
+
+def _raw_encoder_source() -> str:
+    """Python source of ``encode_raw(raw, counters)``: the four command frames from the
+    limiter's eight raw references (torque FL..RR, then steering FL..RR) and the alive
+    counters, straight-line per frame with the DBC's constants in it. The same frames as
+    ``dbc.CommandEncoder.encode`` of the commands those raw values stand for, without the
+    SI -> raw conversion (tested equal); a raw value outside its signal's DBC range raises
+    ValueError as the encoder does."""
+    lines = ["def encode_raw(raw, counters):", "    out = []"]
+    for k, spec in enumerate(command_specs()):
+        lines.append(f"    word = counters[{k}] << 8")
+        for sig in spec.signals:
+            i = _RAW_INDEX_BASE[sig.field] + sig.index
+            lines += [f"    r = raw[{i}]",
+                      f"    if r > {sig.raw_max} or r < {sig.raw_min}:",
+                      f"        raise ValueError(f'{sig.name}: raw {{r!r}} outside the DBC "
+                      "range')",
+                      f"    word |= (r & {(1 << sig.length) - 1}) << {sig.start}"]
+        lines += _frame_lines(spec)
+        lines.append("    out.append(m)")
+        lines.append(f"    counters[{k}] = (counters[{k}] + 1) % {COUNTER_MODULO}")
+    lines.append("    return out")
+    return "\n".join(lines) + "\n"
+
+
+_STATUS_ARGS = ("cycle_counter", "mode", "overrun_count", "solver_status",
+                "solver_iterations", "step_time_us")  # the EcuStatus fields, in its order
+_STATUS_INT_FIELDS = frozenset(_STATUS_ARGS[:5])
+
+
+def _status_encoder_source() -> str:
+    """Python source of ``encode_status(cycle_counter, mode, overrun_count, solver_status,
+    solver_iterations, step_time_us, counter)``: the status frame from the ints the core
+    holds (and the step time in us), each saturated at its signal's DBC range as
+    ``dbc.StatusEncoder`` saturates (cycle counter wrapped at 65536), without the per-signal
+    float round trip of the integer fields (tested equal)."""
+    (spec,) = status_specs()
+    args = ", ".join(_STATUS_ARGS)
+    lines = [f"def encode_status({args}, counter):", "    word = counter << 8"]
+    for sig in spec.signals:
+        x = sig.field
+        lo, hi = sig.raw_min, sig.raw_max
+        if sig.field in _STATUS_INT_FIELDS and sig.scale == 1 and sig.offset == 0:
+            if sig.field == "cycle_counter":
+                lines.append(f"    {x} = {x} % 65536")
+            lines += [f"    r = {hi} if {x} >= {hi} else ({lo} if {x} <= {lo} else int({x}))"]
+        else:
+            lines += [f"    v = float({x})",
+                      "    if not _isfinite(v):",
+                      f"        raise ValueError(f'{sig.name}: non-finite value {{v!r}} is "
+                      "never encoded')",
+                      f"    q = v / {sig.scale!r}" if sig.offset == 0 else
+                      f"    q = (v - {sig.offset!r}) / {sig.scale!r}",
+                      f"    r = {hi} if q >= {hi} else ({lo} if q <= {lo} else round(q))"]
+        lines.append(f"    word |= (r & {(1 << sig.length) - 1}) << {sig.start}")
+    lines += _frame_lines(spec)
+    lines.append("    return m")
+    return "\n".join(lines) + "\n"
+
+
+class RawCommandEncoder:
+    """ECU side: the command frames from the limiter's raw references.
+
+    The limiter's commands are its raw references times the signals' LSB, so the
+    frames ``dbc.CommandEncoder`` builds from them carry exactly those raw values; this
+    encoder packs them directly (one alive counter per message, as the codec's)."""
+
+    def __init__(self) -> None:
+        self._counters = [0] * len(command_specs())
+        self._encode = _compile_builder(_raw_encoder_source(), "encode_raw")
+
+    def encode(self, raw: list[int]) -> list[can.Message]:
+        """The four command frames, in DBC order, of the eight raw references."""
+        return self._encode(raw, self._counters)
+
+
+class IntStatusEncoder:
+    """ECU side: the status frame from the core's integers and step time (its alive
+    counter as ``dbc.StatusEncoder``'s)."""
+
+    def __init__(self) -> None:
+        self._counter = 0
+        self._encode = _compile_builder(_status_encoder_source(), "encode_status")
+
+    def encode(self, cycle_counter: int, mode: int, overrun_count: int, solver_status: int,
+               solver_iterations: int, step_time_us: float) -> list[can.Message]:
+        """The status frame (one element)."""
+        c = self._counter
+        self._counter = (c + 1) % COUNTER_MODULO
+        return [self._encode(cycle_counter, mode, overrun_count, solver_status,
+                             solver_iterations, step_time_us, c)]
 
 
 @dataclass
@@ -64,8 +199,8 @@ class EcuCore:
         self.reference = reference
         self.receiver = dbc.SensorReceiver(clock=clock)
         self.controller = Controller(cal, options)
-        self.command_encoder = dbc.CommandEncoder()
-        self.status_encoder = dbc.StatusEncoder()
+        self.command_encoder = RawCommandEncoder()
+        self.status_encoder = IntStatusEncoder()
         self.monitor = SafetyMonitor()
         self.feedback = CommandFeedbackMonitor(feedback_config)
         self._command_ids = dbc.COMMAND_FRAME_IDS
@@ -110,6 +245,7 @@ class EcuCore:
         monitor = CommandFeedbackMonitor(self.feedback.config)
         monitor.note_commands(np.zeros(4), np.zeros(4))
         monitor.check(np.zeros(4), np.zeros(4), 0.0)
+        monitor.note_and_check(np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), 0.0)
 
     def feed(self, msg: can.Message) -> None:
         """Hand one received frame to the receive checks (never raises). A frame with one
@@ -149,10 +285,13 @@ class EcuCore:
         inputs_ok, sensors = self._inputs_ok(now)
         if overrun_last_cycle:
             self.counters.overruns += 1
-        self.feedback.note_commands(self._sent_torque_nm, self._sent_steer_rad)
-        feedback = (self.feedback.check(sensors.torque_nm, sensors.steer_rad, now)
-                    if inputs_ok and sensors is not None else self._feedback_verdict)
-        self._feedback_verdict = feedback
+        if inputs_ok and sensors is not None:
+            feedback = self._feedback_verdict = self.feedback.note_and_check(
+                self._sent_torque_nm, self._sent_steer_rad, sensors.torque_nm, sensors.steer_rad,
+                now)
+        else:
+            self.feedback.note_commands(self._sent_torque_nm, self._sent_steer_rad)
+            feedback = self._feedback_verdict
         mode = self.modes.update(inputs_ok, overrun_last_cycle, feedback)
         self.counters.cycles += 1
         self.counters.mode_cycles[mode.value] = self.counters.mode_cycles.get(mode.value, 0) + 1
@@ -170,17 +309,15 @@ class EcuCore:
             self._solver_status = int(diag.solver_status)
             self._solver_iterations = int(diag.solver_iterations)
 
-        command_frames = self.command_encoder.encode(commands) if commands is not None else []
+        # the commands are the limiter's raw references in SI: encode those integers
+        command_frames: list[can.Message] = []
+        if commands is not None:
+            limiter = self.controller.limiter
+            command_frames = self.command_encoder.encode(limiter.torque_raw + limiter.steer_raw)
         step_us = (time.perf_counter() - t_start) * 1e6
-        status = EcuStatus(
-            cycle_counter=self.counters.cycles % 65536,
-            mode=mode.bus_value,
-            overrun_count=min(self.counters.overruns, 255),
-            solver_status=self._solver_status,
-            solver_iterations=self._solver_iterations,
-            step_time_us=min(self._last_step_us, 65000.0),
-        )
-        status_frames = self.status_encoder.encode(status)
+        status_frames = self.status_encoder.encode(
+            self.counters.cycles % 65536, mode.bus_value, min(self.counters.overruns, 255),
+            self._solver_status, self._solver_iterations, min(self._last_step_us, 65000.0))
         self._last_step_us = step_us
         return CycleResult(command_frames, status_frames, mode, sensors, output, commands, step_us)
 
