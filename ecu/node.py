@@ -17,8 +17,8 @@ import numpy as np
 
 import dbc
 from dbc import limits
-from dbc.codec import COUNTER_MODULO, command_specs, status_specs
-from dbc.e2e import CRC_STEP, CRC_XOR_OUT
+from dbc.codec import command_specs, status_specs
+from dbc.e2e import COUNTER_MODULO, CRC_STEP, CRC_XOR_OUT
 from dbc.types import Commands, EcuStatus, Sensors
 from ecu.calibration import Calibration
 from ecu.controller import Controller, ControllerOutput, Diagnostics
@@ -80,6 +80,8 @@ def _raw_encoder_source() -> str:
     for k, spec in enumerate(command_specs()):
         lines.append(f"    word = counters[{k}] << 8")
         for sig in spec.signals:
+            if sig.index is None:  # every command signal is one wheel's element
+                raise ValueError(f"{sig.name}: a command signal without a wheel index")
             i = _RAW_INDEX_BASE[sig.field] + sig.index
             lines += [f"    r = raw[{i}]",
                       f"    if r > {sig.raw_max} or r < {sig.raw_min}:",
