@@ -177,11 +177,15 @@ class PlantCore:
         self._commanded_version = -1  # the intake's demand_version the car holds
 
     def warm_up(self) -> None:
-        """Build the codec's tables, load the compiled sensor and truth paths and fill the
-        truth cache, off the schedule.
+        """Build the codec's tables, load the compiled sensor and truth paths (the
+        plant's own ``warm_up`` where it has one) and fill the truth cache, off the
+        schedule.
 
         A throw-away encoder is used, so the alive counters still start at 0 on the bus.
         """
+        warm = getattr(self.plant, "warm_up", None)
+        if warm is not None:
+            warm()
         if self._sensor_vector is not None:
             dbc.SensorEncoder().encode_vector(self._sensor_vector())
         dbc.SensorEncoder().encode(self.plant.sensors())

@@ -34,6 +34,7 @@ TOML (docs/plant.md names the parts); a bad key, type or negative sigma raises
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -452,6 +453,16 @@ class SensorModel:
             self._t_last = t_s
             return
         self.measure_vector_reference(t_s, dt, n, truth, out)
+
+    def warm_up(self, truth: np.ndarray, out: np.ndarray) -> None:
+        """Load the compiled per-sample path (``_measure_step``) before the run: on a
+        throw-away copy of this model, two samples one period apart. Its first real use
+        is the second publication, where loading it delayed that burst by tens of
+        milliseconds, inside the schedule; this model's own draws are untouched."""
+        twin = copy.deepcopy(self)
+        twin.reset()
+        twin.measure_vector(0.0, truth, out)
+        twin.measure_vector(0.01, truth, out)
 
     def measure_vector_reference(self, t_s: float, dt: float, n: np.ndarray,
                                  truth: np.ndarray, out: np.ndarray) -> None:

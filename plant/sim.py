@@ -241,6 +241,14 @@ class Plant(SteppedPlant):
             self._vector_steps = self._steps
         return self._vector
 
+    def warm_up(self) -> None:
+        """Load the sensor model's compiled paths off the schedule (``SensorModel.warm_up``,
+        on a copy: the run's measurements and draws are not touched)."""
+        if self._sensor_model is not None:
+            truth = np.empty_like(self._true_vector)
+            _true_sensor_vector(self._s, self._o, self._corner_x, self._corner_y, truth)
+            self._sensor_model.warm_up(truth, np.empty_like(self._vector))
+
     def truth_into(self, out: np.ndarray) -> None:
         """``truth()`` as one flat float row of ``TRUTH_LAYOUT`` into ``out`` (a row of a
         record table: no objects per call; the same values, tested equal)."""
