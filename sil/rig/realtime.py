@@ -209,6 +209,11 @@ def run_processes(
                                 preexec_fn=_die_with_parent)
 
     try:
+        if plan.foreign:
+            # the foreign node's spoofs are built with cantools: its DBC parsed now, in
+            # this process, not in the node's thread while the ECU and the plant run
+            # (about 0.15 s of CPU in the run's first second, beside their deadlines)
+            dbc.codec.database()
         try:
             ecu = popen(ecu_cmd, ecu_log)
             ready = _wait_ready(ecu, "ecu", READY_TIMEOUT_S, stop)
