@@ -84,13 +84,7 @@ class CommandIntake:
             return self.feed_reference(msg, now)
         self._judging = (now, signals[0])
         self._judged = raw
-        self._last_raw[fid] = raw
-        self._last_t[fid] = now
-        limits.apply_command_values(raw, signals[1], self.torque_nm, self.steer_rad)
-        self.last_valid_s = now
-        self.failsafe = False
-        self.commands_applied += 1
-        self.demand_version += 1
+        self._apply(fid, raw, signals[1], now)
         return True
 
     def feed_reference(self, msg: can.Message, now: float | None = None) -> bool:
@@ -103,16 +97,20 @@ class CommandIntake:
         self._judging = (now, signals[0])
         if not self.receiver.feed(msg, now=now, veto=self._judge).accepted:
             return False
-        fid = msg.arbitration_id
-        raw = self._judged
+        self._apply(msg.arbitration_id, self._judged, signals[1], now)
+        return True
+
+    def _apply(self, fid: int, raw: tuple[int, ...], targets: tuple[tuple[bool, int], ...],
+               now: float) -> None:
+        """An accepted frame's raw values become the demands of its actuators and the
+        rate reference of its ID; the command timeout starts again."""
         self._last_raw[fid] = raw
         self._last_t[fid] = now
-        limits.apply_command_values(raw, signals[1], self.torque_nm, self.steer_rad)
+        limits.apply_command_values(raw, targets, self.torque_nm, self.steer_rad)
         self.last_valid_s = now
         self.failsafe = False
         self.commands_applied += 1
         self.demand_version += 1
-        return True
 
     def _judge(self, msg: can.Message) -> str | None:
         """The limit verdict on an E2E-valid frame (None: within limits) at the time and
