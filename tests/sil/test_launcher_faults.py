@@ -128,16 +128,19 @@ def test_signal_to_the_launcher_alone_stops_both_within_2_s(sig, code, tmp_path)
 
 
 def _stalled(s: dict) -> bool:
-    """A stall of the shared VM, not anything the attack did: the run's own commands
-    paused longer than the plant's command timeout (50 ms), as the bus log shows, or the
-    ECU went SAFE on overruns that were all late wake-ups with a short computation (both
-    measured in the soak: stalls of 15-119 ms). The plant's fail-safe and the ECU's
-    overrun rule are then right, and the run cannot judge the attack: it is run again
-    (the attacks' own effects neither stop the genuine commands nor delay the ECU)."""
+    """A stall of the shared VM, not anything the attack did (stalls of 15-119 ms measured
+    in the soak): the run's own commands paused longer than the plant's command timeout
+    (50 ms), as the bus log shows; or the ECU went SAFE on overruns that were all late
+    wake-ups with a short computation; or the plant entered its fail-safe in a run where
+    its own process was held up past its publication times (it then judges the timeout
+    before it reads the frames that queued up meanwhile). The run cannot judge the attack
+    and is run again (the attacks' own effects neither stop the genuine commands nor
+    delay either process)."""
     late_wakes = all(c["compute_ms"] < 5.0 and c["wake_late_ms"] > 5.0
                      for c in s["ecu_overrun_cycles"])
     return (s["command_period_ms"]["max"] > 50.0
-            or (s["safe_state_reason"] == "overruns" and late_wakes))
+            or (s["safe_state_reason"] == "overruns" and late_wakes)
+            or (s["plant_failsafe_entries"] > 0 and s["plant_late_publications"] > 0))
 
 
 def _run_unstalled(cfg: RunConfig, tmp_path: Path, attempts: int = 3) -> dict:
