@@ -25,11 +25,11 @@ import time
 from pathlib import Path
 
 import pytest
+from stalls import run_unstalled
 
 from dbc import rowstream
 from sil.rig import records
 from sil.rig.config import RunConfig
-from sil.rig.run import run
 
 pytestmark = pytest.mark.sil
 
@@ -127,33 +127,9 @@ def test_signal_to_the_launcher_alone_stops_both_within_2_s(sig, code, tmp_path)
     assert s["cycles"] > 0 and (out / "bus.blf").exists()
 
 
-def _stalled(s: dict) -> bool:
-    """A stall of the shared VM, not anything the attack did (stalls of 15-119 ms measured
-    in the soak): the run's own commands paused longer than the plant's command timeout
-    (50 ms), as the bus log shows; or the ECU went SAFE on overruns that were all late
-    wake-ups with a short computation; or the plant entered its fail-safe in a run where
-    its own process was held up past its publication times (it then judges the timeout
-    before it reads the frames that queued up meanwhile). The run cannot judge the attack
-    and is run again (the attacks' own effects neither stop the genuine commands nor
-    delay either process)."""
-    late_wakes = all(c["compute_ms"] < 5.0 and c["wake_late_ms"] > 5.0
-                     for c in s["ecu_overrun_cycles"])
-    return (s["command_period_ms"]["max"] > 50.0
-            or (s["safe_state_reason"] == "overruns" and late_wakes)
-            or (s["plant_failsafe_entries"] > 0 and s["plant_late_publications"] > 0))
-
-
-def _run_unstalled(cfg: RunConfig, tmp_path: Path, attempts: int = 3) -> dict:
-    for k in range(attempts):
-        s = run(cfg, tmp_path / f"try{k}", progress=False, plots=False)
-        if not _stalled(s):
-            return s
-    pytest.fail(f"the VM stalled the run's commands in {attempts} runs of {attempts}")
-
-
 def test_over_limit_spoof_after_each_genuine_frame_over_the_real_bus(tmp_path: Path) -> None:
-    s = _run_unstalled(RunConfig(maneuver="step-yaw", faults=("foreign-overlimit:1.0",)),
-                       tmp_path)
+    s, _ = run_unstalled(RunConfig(maneuver="step-yaw", faults=("foreign-overlimit:1.0",)),
+                         tmp_path)
     sent = s["foreign_frames_sent"]["foreign-overlimit:1.0"]
     assert sent > 1000
     # every spoof rejected: as a limit violation, or, when the foreign node answered a
@@ -173,9 +149,8 @@ def test_in_limit_hijack_over_the_real_bus_is_caught(tmp_path: Path) -> None:
     # step the ECU itself ramps the steering at its rate limit, and a hijack ramping the
     # same way more slowly stays inside what a lagging actuator may do until the
     # commands turn (measured: caught 0.36 s after a takeover at the step)
-    s = _run_unstalled(RunConfig(maneuver="step-yaw", faults=("foreign-hijack:2.5",)),
-                       tmp_path)
-    tmp_path = Path(s["out_dir"])
+    s, tmp_path = run_unstalled(RunConfig(maneuver="step-yaw", faults=("foreign-hijack:2.5",)),
+                                tmp_path)
     assert s["safe_state_entered"] and s["safe_state_reason"] == "command_feedback"
     assert s["foreign_command_frames_valid_e2e"] > 100
     assert s["own_command_echoes"] > 0 or s["transport"].startswith("socketcan")

@@ -12,6 +12,7 @@ import itertools
 import json
 
 import pytest
+from stalls import run_unstalled
 
 from sil.rig import buscheck, records
 from sil.rig.config import RunConfig
@@ -29,9 +30,8 @@ RIG_DLC = "dlc-gentle"
 
 @pytest.fixture(scope="module")
 def dlc_realtime(tmp_path_factory):
-    out = tmp_path_factory.mktemp("dlc_rt")
-    return run(RunConfig(maneuver=RIG_DLC, mode="realtime"), out, progress=False,
-               plots=True), out
+    return run_unstalled(RunConfig(maneuver=RIG_DLC, mode="realtime"),
+                         tmp_path_factory.mktemp("dlc_rt"), plots=True)
 
 
 @pytest.fixture(scope="module")
