@@ -1,7 +1,7 @@
 """Generated Python for the per-frame paths: encoders, decoders, acceptors, builders.
 
 Each function here writes one message's straight-line source (its constants inlined, no
-per-signal look-ups) and ``_compile`` turns it into a function. The readable forms they are
+per-signal look-ups) and ``compile_source`` turns it into a function. The readable forms they are
 tested equal to live beside their users (``dbc.encoders._to_raw`` / ``_pack_fast``,
 ``dbc.receivers._decode_reference``).
 """
@@ -66,22 +66,8 @@ def _encoder_source(spec: FrameSpec, saturate: bool) -> str:
                       f"        raise ValueError(f'{sig.name}: {{{x}!r}} outside the DBC "
                       "range')"]
         lines.append(f"    word |= (r & {(1 << sig.length) - 1}) << {sig.start}")
-    lines.append(f"    data = bytearray(word.to_bytes({spec.length}, 'little'))")
-    crc = str(spec.crc_register)
-    for b in range(1, spec.length):
-        lines.append(f"    c = CRC_STEP[{crc} ^ data[{b}]]")
-        crc = "c"
-    lines.append(f"    data[0] = {crc} ^ CRC_XOR_OUT")
-    if MESSAGE_SLOTS_KNOWN:
-        # can.Message(arbitration_id=..., data=data, is_extended_id=False, dlc=...) with
-        # its slots stored directly (tested equal to the constructor's message)
-        lines.append("    m = _new_object(_Message)")
-        lines += [f"    m.{k} = {v}" for k, v in _message_fields(
-            spec.frame_id, "data", spec.length, is_rx=True).items()]
-        lines.append("    return m")
-    else:
-        lines.append(f"    return _Message(arbitration_id={spec.frame_id}, data=data, "
-                     f"is_extended_id=False, dlc={spec.length})")
+    lines += frame_lines(spec)
+    lines.append("    return m")
     return "\n".join(lines) + "\n"
 
 
@@ -104,6 +90,27 @@ def _message_fields(frame_id: int, data: str, dlc: int, is_rx: bool) -> dict[str
             "error_state_indicator": "False", "data": data, "dlc": str(dlc)}
 
 
+def frame_lines(spec: FrameSpec) -> list[str]:
+    """Source lines packing the payload ``word`` (counter and signals) into the frame
+    ``m`` of ``spec``: the bytes, the E2E CRC over bytes 1.. into byte 0, and the
+    ``can.Message`` of a standard-ID data frame (its slots stored directly where they are
+    python-can 4.x's, tested equal to the constructor's message)."""
+    lines = [f"    data = bytearray(word.to_bytes({spec.length}, 'little'))"]
+    crc = str(spec.crc_register)
+    for b in range(1, spec.length):
+        lines.append(f"    c = CRC_STEP[{crc} ^ data[{b}]]")
+        crc = "c"
+    lines.append(f"    data[0] = {crc} ^ CRC_XOR_OUT")
+    if MESSAGE_SLOTS_KNOWN:
+        lines.append("    m = _new_object(_Message)")
+        lines += [f"    m.{k} = {v}" for k, v in _message_fields(
+            spec.frame_id, "data", spec.length, is_rx=True).items()]
+    else:
+        lines.append(f"    m = _Message(arbitration_id={spec.frame_id}, data=data, "
+                     f"is_extended_id=False, dlc={spec.length})")
+    return lines
+
+
 # Names the compiled functions use, looked up in this module at call time (so a test
 # that patches e.g. ``dbc._codegen.COUNTER_INVALID`` patches the compiled receivers too).
 _isfinite = math.isfinite
@@ -111,7 +118,7 @@ _remainder = math.remainder
 _Message = can.Message
 
 
-def _compile(source: str, name: str) -> Callable[..., Any]:
+def compile_source(source: str, name: str) -> Callable[..., Any]:
     """Compile generated source; its functions' globals are this module's."""
     namespace: dict[str, Any] = {}
     exec(compile(source, f"<dbc._codegen {name}>", "exec"), globals(), namespace)
@@ -121,7 +128,7 @@ def _compile(source: str, name: str) -> Callable[..., Any]:
 @cache
 def _frame_encoder(name: str, saturate: bool) -> Callable[[Any, int], can.Message]:
     """The compiled frame builder of message ``name``: ``(value, counter) -> frame``."""
-    return _compile(_encoder_source(spec_by_name(name), saturate), f"encode_{name}")
+    return compile_source(_encoder_source(spec_by_name(name), saturate), f"encode_{name}")
 
 
 
@@ -156,7 +163,7 @@ def _decoder_source(spec: FrameSpec) -> str:
 def _frame_decoder(name: str) -> Callable[[bytes | bytearray], tuple[int, tuple] | str]:
     """The compiled check and decoder of message ``name``: ``data -> (counter, values)``
     or a reject reason."""
-    return _compile(_decoder_source(spec_by_name(name)), f"decode_{name}")
+    return compile_source(_decoder_source(spec_by_name(name)), f"decode_{name}")
 
 
 def _accept_source(spec: FrameSpec) -> str:

@@ -7,13 +7,13 @@ from functools import cache
 
 import can
 
-from dbc._codegen import _compile, _raw_source
+from dbc._codegen import _raw_source, compile_source
 from dbc.spec import COMMAND_FRAME_IDS, _spec_by_id, command_specs
 
 
 @cache
 def _command_unpackers() -> dict[int, tuple[int, Callable[[int], tuple[int, ...]]]]:
-    return {s.frame_id: (s.length, _compile(_raw_source(s), f"raw_{s.name}"))
+    return {s.frame_id: (s.length, compile_source(_raw_source(s), f"raw_{s.name}"))
             for s in command_specs()}
 
 

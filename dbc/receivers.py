@@ -40,8 +40,8 @@ from dbc._codegen import (
     _RAD_PER_DEG,
     _accept_source,
     _builder_source,
-    _compile,
     _frame_decoder,
+    compile_source,
 )
 from dbc.e2e import COUNTER_INVALID, COUNTER_MODULO, CRC_STEP, CRC_XOR_OUT
 from dbc.spec import MAX_COUNTER_DELTA, FrameSpec, _spec_by_id, _specs
@@ -414,7 +414,7 @@ class SensorReceiver(_Receiver):
 
     def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
         super().__init__(clock)
-        self._build = _compile(_builder_source(self._specs, "Sensors"), "build_Sensors")
+        self._build = compile_source(_builder_source(self._specs, "Sensors"), "build_Sensors")
 
     def value(self) -> Sensors | None:
         """Sensors from the latest valid frame of every message; None until all seen."""
@@ -428,7 +428,7 @@ class CommandReceiver(_Receiver):
 
     def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
         super().__init__(clock)
-        self._build = _compile(_builder_source(self._specs, "Commands"), "build_Commands")
+        self._build = compile_source(_builder_source(self._specs, "Commands"), "build_Commands")
 
     def value(self) -> Commands | None:
         """Commands from the latest valid frame of every command message; None until all seen."""
@@ -454,7 +454,7 @@ class CommandReceiver(_Receiver):
 
     @cached_property
     def _accepting(self) -> dict[int, tuple[Callable, _Slot]]:
-        return {s.frame_id: (_compile(_accept_source(s), f"accept_{s.name}"),
+        return {s.frame_id: (compile_source(_accept_source(s), f"accept_{s.name}"),
                              self._by_id[s.frame_id][1]) for s in self._specs}
 
 

@@ -7,7 +7,6 @@ encoder and safety monitor.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -17,8 +16,8 @@ import numpy as np
 
 import dbc
 from dbc import limits
-from dbc.codec import command_specs, status_specs
-from dbc.e2e import COUNTER_MODULO, CRC_STEP, CRC_XOR_OUT
+from dbc.codec import command_specs, compile_source, frame_lines, status_specs
+from dbc.e2e import COUNTER_MODULO
 from dbc.types import Commands, EcuStatus, Sensors
 from ecu.calibration import Calibration
 from ecu.controller import Controller, ControllerOutput, Diagnostics
@@ -28,45 +27,7 @@ from ecu.reference import Reference
 from ecu.safety.feedback import CommandFeedbackMonitor, FeedbackConfig
 from ecu.safety.monitor import SafetyMonitor
 
-# can.Message's slots (python-can 4.x); when they are these, a frame's slots are stored
-# directly instead of calling the constructor
-_MESSAGE_SLOTS_KNOWN = frozenset(getattr(can.Message, "__slots__", ())) == frozenset((
-    "__weakref__", "arbitration_id", "bitrate_switch", "channel", "data", "dlc",
-    "error_state_indicator", "is_error_frame", "is_extended_id", "is_fd", "is_remote_frame",
-    "is_rx", "timestamp"))
 _RAW_INDEX_BASE = {"torque_nm": 0, "steer_rad": 4}  # the limiter's raw layout
-
-
-def _frame_lines(spec) -> list[str]:
-    """Source lines packing ``word`` into the frame ``m`` of ``spec``: bytes, E2E CRC
-    over bytes 1.., and the ``can.Message`` of a standard-ID data frame."""
-    lines = [f"    data = bytearray(word.to_bytes({spec.length}, 'little'))"]
-    crc = str(spec.crc_register)
-    for b in range(1, spec.length):
-        lines.append(f"    c = CRC_STEP[{crc} ^ data[{b}]]")
-        crc = "c"
-    lines.append(f"    data[0] = {crc} ^ CRC_XOR_OUT")
-    if _MESSAGE_SLOTS_KNOWN:  # the constructor's slots stored directly (tested equal)
-        lines.append("    m = _new_object(_Message)")
-        lines += [f"    m.{name} = {value}" for name, value in (
-            ("timestamp", "0.0"), ("arbitration_id", spec.frame_id),
-            ("is_extended_id", False), ("is_remote_frame", False),
-            ("is_error_frame", False), ("channel", None), ("is_fd", False),
-            ("is_rx", True), ("bitrate_switch", False),
-            ("error_state_indicator", False), ("data", "data"), ("dlc", spec.length))]
-    else:
-        lines.append(f"    m = _Message(arbitration_id={spec.frame_id}, data=data, "
-                     f"is_extended_id=False, dlc={spec.length}, is_rx=True)")
-    return lines
-
-
-def _compile_builder(source: str, name: str):
-    """Compile a generated frame builder with the names it uses."""
-    namespace: dict = {}
-    exec(compile(source, f"<ecu.node {name}>", "exec"),
-         {"CRC_STEP": CRC_STEP, "CRC_XOR_OUT": CRC_XOR_OUT, "_Message": can.Message,
-          "_new_object": object.__new__, "_isfinite": math.isfinite}, namespace)
-    return namespace[name]
 
 
 def _raw_encoder_source() -> str:
@@ -88,7 +49,7 @@ def _raw_encoder_source() -> str:
                       f"        raise ValueError(f'{sig.name}: raw {{r!r}} outside the DBC "
                       "range')",
                       f"    word |= (r & {(1 << sig.length) - 1}) << {sig.start}"]
-        lines += _frame_lines(spec)
+        lines += frame_lines(spec)
         lines.append("    out.append(m)")
         lines.append(f"    counters[{k}] = (counters[{k}] + 1) % {COUNTER_MODULO}")
     lines.append("    return out")
@@ -125,7 +86,7 @@ def _status_encoder_source() -> str:
                       f"    q = (v - {sig.offset!r}) / {sig.scale!r}",
                       f"    r = {hi} if q >= {hi} else ({lo} if q <= {lo} else round(q))"]
         lines.append(f"    word |= (r & {(1 << sig.length) - 1}) << {sig.start}")
-    lines += _frame_lines(spec)
+    lines += frame_lines(spec)
     lines.append("    return m")
     return "\n".join(lines) + "\n"
 
@@ -139,7 +100,7 @@ class RawCommandEncoder:
 
     def __init__(self) -> None:
         self._counters = [0] * len(command_specs())
-        self._encode = _compile_builder(_raw_encoder_source(), "encode_raw")
+        self._encode = compile_source(_raw_encoder_source(), "encode_raw")
 
     def encode(self, raw: list[int]) -> list[can.Message]:
         """The four command frames, in DBC order, of the eight raw references."""
@@ -152,7 +113,7 @@ class IntStatusEncoder:
 
     def __init__(self) -> None:
         self._counter = 0
-        self._encode = _compile_builder(_status_encoder_source(), "encode_status")
+        self._encode = compile_source(_status_encoder_source(), "encode_status")
 
     def encode(self, cycle_counter: int, mode: int, overrun_count: int, solver_status: int,
                solver_iterations: int, step_time_us: float) -> list[can.Message]:
