@@ -8,6 +8,7 @@ handling limit the outcome is sensitive to real-time timing by itself).
 from __future__ import annotations
 
 import pytest
+from stalls import run_unstalled
 
 from sil.rig.config import RunConfig
 from sil.rig.run import run
@@ -26,8 +27,8 @@ def fmu_path(tmp_path_factory):
 
 def test_realtime_dlc_with_the_plant_fmu_agrees_with_native_lockstep(fmu_path,
                                                                      tmp_path) -> None:
-    rt = run(RunConfig(maneuver=RIG_DLC, mode="realtime", plant_fmu=str(fmu_path)),
-             tmp_path / "rt", progress=False, plots=False)
+    rt, _ = run_unstalled(RunConfig(maneuver=RIG_DLC, mode="realtime",
+                                    plant_fmu=str(fmu_path)), tmp_path / "rt")
     ls = run(RunConfig(maneuver=RIG_DLC, mode="lockstep"), tmp_path / "ls", progress=False,
              plots=False)
     assert rt["crashed"] == [] and rt["process_return_codes"] == {"plant": 0, "ecu": 0}
