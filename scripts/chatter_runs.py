@@ -10,8 +10,10 @@ maneuvers, the max lateral error, the cones struck and the max yaw-rate error, f
 summary.json. The default
 runs are those of docs/control.md's chatter tables: the limit dlc, slalom, step yaw,
 dlc-gentle, circle, step yaw with load ``st`` and the limit dlc on seed 1; ``--runs``
-also takes further seeds (``dlc-seed2``, ``slalom-seed1``, ...) and ``dlc-ideal`` (the
-limit dlc with ``--actuators ideal``).
+also takes further seeds (``dlc-seed2``, ``slalom-seed1``, ...), ``dlc-ideal`` (the
+limit dlc with ``--actuators ideal``) and ``tracking`` (seeds 0-3 of the dlc, slalom,
+step yaw and dlc-gentle). For the step yaw the tracking figures are its overshoot, rise
+time and steady-state yaw-rate error (its max yaw-rate error is the reference's step).
 """
 
 from __future__ import annotations
@@ -36,10 +38,13 @@ RUNS = {
 DEFAULT = tuple(RUNS)
 # further seeds, by name on --runs
 RUNS.update({f"dlc-seed{k}": ["dlc", "--seed", str(k)] for k in (2, 3)})
-RUNS.update({f"slalom-seed{k}": ["slalom", "--seed", str(k)] for k in (1, 2)})
-RUNS.update({f"step-yaw-seed{k}": ["step-yaw", "--seed", str(k)] for k in (1, 2)})
+for _m in ("slalom", "step-yaw", "dlc-gentle"):
+    RUNS.update({f"{_m}-seed{k}": [_m, "--seed", str(k)] for k in (1, 2, 3)})
 RUNS.update({f"step-yaw-st-seed{k}": ["step-yaw", "--load", "st", "--seed", str(k)]
-             for k in (1, 2)})
+             for k in (1, 2, 3)})
+# the tracking table of docs/control.md: seeds 0-3 of the four maneuvers
+TRACKING = tuple(f"{m}{'' if k == 0 else f'-seed{k}'}"
+                 for m in ("dlc", "slalom", "step-yaw", "dlc-gentle") for k in range(4))
 # a plant without actuator dynamics (the ECU declares none and compensates nothing)
 RUNS["dlc-ideal"] = ["dlc", "--actuators", "ideal"]
 CALIBRATION = Path(__file__).resolve().parents[1] / "ecu" / "calibration" / "default.toml"
@@ -60,13 +65,18 @@ def calibration_with(sets: list[str], out: Path) -> Path:
     return out
 
 
+def _num(v: float | None, digits: int) -> str:
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--runs", default=",".join(DEFAULT),
-                    help="comma-separated, of: " + ", ".join(RUNS))
+                    help="comma-separated, of: " + ", ".join(RUNS)
+                    + "; or 'tracking' (seeds 0-3 of dlc, slalom, step-yaw, dlc-gentle)")
     a = ap.parse_args()
-    names = a.runs.split(",")
+    names = list(TRACKING) if a.runs == "tracking" else a.runs.split(",")
     for n in names:
         if n not in RUNS:
             raise SystemExit(f"unknown run {n!r}")
@@ -85,7 +95,12 @@ def main() -> None:
             cell = f"{100 * ch['worst']:.1f} % ({100 * tq:.1f} / {100 * st:.1f})"
             if s.get("max_lateral_error_m") is not None and n != "circle":
                 cell += f", {s['max_lateral_error_m']:.3f} m, {s.get('cones_struck', 0)}"
-            if s.get("max_yaw_rate_error_deg_s") is not None:
+            if s.get("maneuver") == "step-yaw":
+                # its max yaw-rate error is the reference's step itself
+                cell += (f", overshoot {_num(s['yaw_overshoot_pct'], 1)} %, rise "
+                         f"{_num(s['yaw_rise_time_s'], 3)} s, steady "
+                         f"{_num(s['steady_yaw_rate_error_deg_s'], 3)} deg/s")
+            elif s.get("max_yaw_rate_error_deg_s") is not None:
                 cell += f", {s['max_yaw_rate_error_deg_s']:.2f} deg/s"
             cells.append(cell)
             print(f"{n}: {cell}", flush=True)

@@ -54,6 +54,7 @@ def _instrument() -> None:
                          ("alpha", d.slip_angle_rad), ("road", d.steer_target_rad),
                          ("cmd_t", out.commands.torque_nm), ("cmd_s", out.commands.steer_rad)):
             _rec(key, val)
+        _rec("slack", _bound_slack(d.polygons, d.f_alloc))
         return out
 
     def logged_commands(self, torque_nm, steer_act_rad, torque_meas, steer_meas,
@@ -83,6 +84,29 @@ def _instrument() -> None:
     actuation.Actuation.step = actuation.ActuationReference.step  # type: ignore[method-assign]
 
 
+def _bound_slack(polygons: np.ndarray | None, f: np.ndarray) -> np.ndarray:
+    """Per wheel, the distance (N) from the allocated force to its polygon's nearest edge,
+    negative inside (0: on the bound); NaN without polygons."""
+    out = np.full(4, np.nan)
+    if polygons is None:
+        return out
+    for w in range(4):
+        v = np.asarray(polygons[w], dtype=float)
+        e = np.roll(v, -1, axis=0) - v
+        length = np.hypot(e[:, 0], e[:, 1])
+        ok = length > 1e-9
+        if not ok.any():
+            continue
+        n = np.stack([e[ok, 1], -e[ok, 0]], axis=1) / length[ok, None]
+        d = (f[2 * w:2 * w + 2] - v[ok]) @ np.array([1.0, 0.0]) * n[:, 0] + \
+            (f[2 * w:2 * w + 2] - v[ok]) @ np.array([0.0, 1.0]) * n[:, 1]
+        # vertices counter-clockwise: the outward normal is (e_y, -e_x); orientation-free
+        sign = 1.0 if np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]) > 0 \
+            else -1.0
+        out[w] = float(np.max(sign * d))
+    return out
+
+
 def _override(fields: dict[str, float]) -> None:
     load = calibration.Calibration.load.__func__  # type: ignore[attr-defined]
 
@@ -108,6 +132,8 @@ def main() -> None:
     ap.add_argument("--wheel", choices=WHEELS)
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="override a calibration field (SI units, as in Calibration)")
+    ap.add_argument("--dump", metavar="NPZ",
+                    help="also write every logged stage, one row a period, to this .npz")
     a = ap.parse_args()
     fields = {}
     for item in a.set:
@@ -119,6 +145,8 @@ def main() -> None:
     cfg, kw, _trace, summ, ch = run(a)
     print(headline(f"{a.maneuver} {kw} {fields}", summ, ch))
     L = {k: np.array(v) for k, v in LOG.items()}
+    if a.dump:
+        np.savez(a.dump, **L)
     r = calibration.Calibration.load(cfg.ecu_calibration().name).wheel_radius_m
     steer_thr, tq_thr = math.radians(0.05), 5.0
     print("reversal share per stage, % (steer: slip angle, eq. 35 target, eq. 24 input, "

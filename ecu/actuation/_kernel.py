@@ -55,7 +55,8 @@ P_V_MIN = 23
 P_X = 24  # 4 entries: wheel x positions, m
 P_Y = 28  # 4 entries: wheel y positions, m
 P_BUMP = 32  # 4 entries: bump steer, rad/m
-N_PARAMS = 36
+P_REV_FORCE = 36  # force tolerance of the reversal rule, N (0: none)
+N_PARAMS = 37
 
 # icfg: switches
 I_FF = 0  # bump-steer feed-forward (steering "ff")
@@ -81,7 +82,8 @@ S_STEP_S = 6  # last committed steering step
 S_WHEEL_VX = 7  # wheel-centre speed along the wheel (slip limiter), m/s
 S_SPLIT_S = 8  # 2 rows: steering split [r_s, q]
 S_SPLIT_T = 10  # 2 rows: torque split [r_s, q]
-N_STATE_ROWS = 12
+S_REV_TOL_S = 12  # steering angle of the reversal rule's force tolerance, rad
+N_STATE_ROWS = 13
 
 # flags
 F_EST = 0  # estimates set
@@ -422,17 +424,41 @@ def _horizon_cost(u0: float, x0: float, t0: float, v: float, a: float, n: int, r
 @njit(cache=True)
 def _keeps_direction(u: float, prev: float, step: float, x0: float, aims: np.ndarray,
                      n_aims: int, horizon: int, r_i: float, torque: bool, i: int,
-                     quadratic: bool, params: np.ndarray) -> bool:
+                     quadratic: bool, tol: float, params: np.ndarray) -> bool:
     """The reversal rule: hold prev instead of u when u turns the command back against
     its last step and turning back does not bring the declared model closer to the
     target (extrapolated from the held aims, ``_aim_prediction``) over ``horizon``
-    periods."""
+    periods by more than the tolerance tol in the mean square
+    (``ActuationReference.keeps_direction``)."""
     if not ((u - prev) * step < 0.0):
         return False
     t0, v, a = _aim_prediction(aims, n_aims, i, quadratic)
     turn = _horizon_cost(u, x0, t0, v, a, horizon, r_i, torque, params)
     hold = _horizon_cost(prev, x0, t0, v, a, horizon, r_i, torque, params)
-    return not turn < hold
+    return not turn + horizon * (tol * tol) < hold
+
+
+@njit(cache=True)
+def _reversal_tolerances(f: np.ndarray, fz: np.ndarray, mu: float, cfg: np.ndarray,
+                         state: np.ndarray) -> None:
+    """``ActuationReference.reversal_tolerances`` into state[S_REV_TOL_S]."""
+    eps = cfg[P_REV_FORCE]
+    for i in range(4):
+        if not (eps > 0.0):
+            state[S_REV_TOL_S, i] = 0.0
+            continue
+        z = fz[i] if fz[i] > 1.0 else 1.0
+        u = py_hypot(f[2 * i], f[2 * i + 1]) / (mu * z) if mu > 0.0 else 0.0
+        if not (u < cfg[P_UTIL_MAX]):
+            u = cfg[P_UTIL_MAX]
+        state[S_REV_TOL_S, i] = eps / (cfg[P_CA_PER_FZ] * z * (1.0 - u) ** (2.0 / 3.0))
+
+
+@njit(cache=True)
+def actuation_reversal_tolerances(f: np.ndarray, fz: np.ndarray, mu: float,
+                                  cfg: np.ndarray, state: np.ndarray) -> None:
+    """The reversal rule's steering tolerances of this period's allocation (state row)."""
+    _reversal_tolerances(f, fz, mu, cfg, state)
 
 
 @njit(cache=True)
@@ -506,7 +532,8 @@ def _commands(torque: np.ndarray, steer: np.ndarray, t_meas: np.ndarray,
             u = _clip(u, prev - lt, prev + lt)
             if nt > 0 and _keeps_direction(u, prev, state[S_STEP_T, i], t_o, aims_t,
                                            flags[F_AIMS_T], nt, r_i, True, i,
-                                           icfg[I_QUADRATIC_TORQUE] != 0, cfg):
+                                           icfg[I_QUADRATIC_TORQUE] != 0,
+                                           cfg[P_REV_FORCE] * cfg[P_RADIUS], cfg):
                 u = prev
         tq_out[i] = u
         s_o = state[S_EST_S, i]
@@ -517,7 +544,8 @@ def _commands(torque: np.ndarray, steer: np.ndarray, t_meas: np.ndarray,
             u = _clip(u, prev - ls, prev + ls)
             if ns > 0 and _keeps_direction(u, prev, state[S_STEP_S, i], s_o, aims_s,
                                            flags[F_AIMS_S], ns, 0.0, False, i,
-                                           icfg[I_QUADRATIC_STEER] != 0, cfg):
+                                           icfg[I_QUADRATIC_STEER] != 0,
+                                           state[S_REV_TOL_S, i], cfg):
                 u = prev
         st_out[i] = u
 
@@ -574,6 +602,7 @@ def actuation_step(
     spin = cfg[P_IW_OVER_R] * a_plan
     for i in range(4):
         torque[i] = f[2 * i] * r + spin
+    _reversal_tolerances(f, fz, mu, cfg, state)
     _steer_targets(alpha, vx, vy, yaw_rate, travel, cfg, icfg, state, flags, out[2], steer)
     _commands(torque, steer, t_meas, s_meas, ws, has_ws, last_t, last_s, has_last, cfg,
               icfg, state, flags, hist_s, hist_t, aims_t, aims_s, out[0], out[1])

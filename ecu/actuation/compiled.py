@@ -15,6 +15,7 @@ from . import _kernel as kn
 from ._kernel import (
     actuation_commands,
     actuation_commit,
+    actuation_reversal_tolerances,
     actuation_steer_targets,
     actuation_step,
     capped_slip_angles,
@@ -72,8 +73,10 @@ class Actuation(ActuationReference):
         ]
         inv = self._tire.inverse if self._tire is not None else None
         p[kn.P_CS_PER_FZ] = inv.cs_per_fz if inv is not None else 0.0
-        p[kn.P_CA_PER_FZ] = inv.ca_per_fz if inv is not None else 0.0
+        # (the calibration's with a custom inverse: the reversal tolerance reads it too)
+        p[kn.P_CA_PER_FZ] = inv.ca_per_fz if inv is not None else self.ca_per_fz
         p[kn.P_UTIL_MAX] = self.inverse_util_max
+        p[kn.P_REV_FORCE] = self.reversal_force_n
         p[kn.P_IW_OVER_R] = self.iw_over_r
         p[kn.P_KAPPA_DRIVE_MAX] = self.kappa_drive_max
         p[kn.P_KAPPA_BRAKE_MIN] = self.kappa_brake_min
@@ -180,6 +183,11 @@ class Actuation(ActuationReference):
         actuation_steer_targets(_as_c4(alpha), vx, vy, yaw_rate, _as_c4(travel_m),
                                 self._params, self._switches, self._state, self._flags, out)
         return out[0].tolist(), out[1].tolist()
+
+    def reversal_tolerances(self, f: np.ndarray, fz_hat: np.ndarray, mu: float) -> None:
+        """``ActuationReference.reversal_tolerances``, compiled (into the array state)."""
+        actuation_reversal_tolerances(np.ascontiguousarray(f, dtype=float), _as_c4(fz_hat),
+                                      float(mu), self._params, self._state)
 
     def commands(
         self,

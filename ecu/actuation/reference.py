@@ -78,6 +78,11 @@ class ActuationReference:
         # the target those horizons see: at the mean rate, or along a quadratic
         self.quadratic_steer = bool(cal.compensation_steer_reversal_quadratic)
         self.quadratic_torque = bool(cal.compensation_torque_reversal_quadratic)
+        # force the reversal rule does not turn the command back for (reversal_tolerances)
+        self.reversal_force_n = float(cal.compensation_reversal_force_n)
+        if not self.reversal_force_n >= 0.0:
+            raise ValueError("compensation_reversal_force_n must be >= 0")
+        self.ca_per_fz = float(cal.ca_per_fz)
         self.inverse_util_max = cal.inverse_util_max
         self.iw_over_r = cal.wheel_inertia_kgm2 / cal.wheel_radius_m
         # slip limiter: the slip ratios where the ECU's own (fitted brush) tire model is in
@@ -106,6 +111,7 @@ class ActuationReference:
         self._cmd_t: list[float] | None = None
         self._step_s = [0.0] * 4
         self._step_t = [0.0] * 4
+        self._rev_tol_s = [0.0] * 4
 
     def _averaged(self, hist: list[list[float]], target: list[float], taps: int
                   ) -> list[float]:
@@ -276,12 +282,38 @@ class ActuationReference:
 
     @staticmethod
     def keeps_direction(u: float, prev: float, step: float, cost_turn: float,
-                        cost_hold: float) -> bool:
+                        cost_hold: float, margin: float = 0.0) -> bool:
         """Hold the last command instead of u when u turns the command back against its
         last step and turning back does not bring the declared actuator model closer to
         the target over the horizon (cost_turn, cost_hold: ``*_horizon_cost`` of u and of
-        prev)."""
-        return (u - prev) * step < 0.0 and not cost_turn < cost_hold
+        prev) by more than ``margin`` (n tol^2: the mean squared error over the n periods
+        lowered by more than tol^2)."""
+        return (u - prev) * step < 0.0 and not cost_turn + margin < cost_hold
+
+    def reversal_tolerances(self, f: np.ndarray, fz_hat: np.ndarray, mu: float) -> None:
+        """The reversal rule's steering tolerance per wheel: the angle that costs
+        ``compensation_reversal_force_n`` of lateral force at this period's allocation.
+
+        The tire's local cornering stiffness in the ECU's brush model, C = C_a Fz_hat
+        (1 - u)^(2/3) (u = |f| / (mu Fz_hat), capped at ``inverse_util_max`` like the
+        inverse; du/dg = 3 (1 - g)^2 = 3 (1 - u)^(2/3) of eq. 10), turns the force
+        tolerance into tol = eps / C: a few thousandths of a degree on a loaded tire in
+        its linear range, tenths of a degree on a saturated or a light one, where a
+        steering error costs that little force. The torque's tolerance is eps r (the
+        torque that gives eps at the road)."""
+        eps = self.reversal_force_n
+        if not eps > 0.0:
+            self._rev_tol_s = [0.0] * 4
+            return
+        tol = []
+        for i in range(4):
+            z = max(float(fz_hat[i]), 1.0)
+            u = math.hypot(float(f[2 * i]), float(f[2 * i + 1])) / (mu * z) if mu > 0.0 \
+                else 0.0
+            if not u < self.inverse_util_max:
+                u = self.inverse_util_max
+            tol.append(eps / (self.ca_per_fz * z * (1.0 - u) ** (2.0 / 3.0)))
+        self._rev_tol_s = tol
 
     def wheel_torque(self, fx: np.ndarray, accel_x_mps2: float) -> list[float]:
         """Eq. (4): the torque that gives fx at the road while the wheel spins up with the car."""
@@ -423,6 +455,7 @@ class ActuationReference:
         """
         torque = self.wheel_torque(f[0::2], accel_x_mps2)
         alpha = self.slip_angles(f, fz_hat, mu)
+        self.reversal_tolerances(f, fz_hat, mu)
         status = 0
         if not all_finite(alpha.tolist()):
             status |= STATUS_ALPHA_ZEROED
@@ -512,7 +545,9 @@ class ActuationReference:
                     t0, v, acc = self.aim_prediction(self._aims_t, i, self.quadratic_torque)
                     turn = self.torque_horizon_cost(u, t_o[i], t0, v, nt, regen, acc)
                     hold = self.torque_horizon_cost(prev, t_o[i], t0, v, nt, regen, acc)
-                    if self.keeps_direction(u, prev, self._step_t[i], turn, hold):
+                    tol = self.reversal_force_n * self.cal.wheel_radius_m
+                    if self.keeps_direction(u, prev, self._step_t[i], turn, hold,
+                                            nt * (tol * tol)):
                         u = prev
             tq[i] = u
             aim = float(steer_act_rad[i])
@@ -525,7 +560,9 @@ class ActuationReference:
                     t0, v, acc = self.aim_prediction(self._aims_s, i, self.quadratic_steer)
                     turn = self.steer_horizon_cost(u, s_o[i], t0, v, ns, acc)
                     hold = self.steer_horizon_cost(prev, s_o[i], t0, v, ns, acc)
-                    if self.keeps_direction(u, prev, self._step_s[i], turn, hold):
+                    tol = self._rev_tol_s[i]
+                    if self.keeps_direction(u, prev, self._step_s[i], turn, hold,
+                                            ns * (tol * tol)):
                         u = prev
             st[i] = u
         return np.array(tq), np.array(st)

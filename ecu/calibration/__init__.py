@@ -156,6 +156,11 @@ class Calibration:
     # .ActuationReference.aim_prediction)
     compensation_steer_reversal_quadratic: int = 0
     compensation_torque_reversal_quadratic: int = 0
+    # N, force the reversal rule does not turn a command back for: a reversal is made only
+    # if it brings the declared actuator model closer to the target, over the horizon, by
+    # more than the angle (torque) that costs this much tire force per period
+    # (ecu.actuation ActuationReference.reversal_tolerances; 0: any improvement)
+    compensation_reversal_force_n: float = 0.0
     # highest utilisation |f| / (mu Fz_hat) the inverse tire turns into a slip angle
     inverse_util_max: float = 1.0
     # s, first-order low-pass of the wheel-load estimate (ecu.controller; 0: none)

@@ -1,14 +1,13 @@
 """The lower layer's one-call period (``Actuation.step`` / ``commit``) against its oracle.
 
-Oracles: ``ActuationReference.step`` (the readable composition of eq. (4), the capped
-inverse tire, eq. (35)/(37), the slip limiter and eq. (24) in plain Python), stepped side
-by side with the compiled class over random sequences, for every option (steering ff /
-normal, compensation on / off, target splits, reversal horizons, their quadratic target
-prediction and taps at their off and on values, each declared actuator model, the motor's
-regenerative limit active and faded, the slip limiter in and out of its range, missing
-wheel speeds and last commands, non-finite forces, resets); a twin controller with the
-readable layer in a closed loop; and CPython's ``math.hypot`` for the kernel's
-``py_hypot``. Equal bit for bit.
+Oracles: ``ActuationReference.step`` (the readable composition of eq. (4), the capped inverse tire,
+eq. (35)/(37), the slip limiter and eq. (24) in plain Python), stepped side by side with the
+compiled class over random sequences, for every option (steering ff / normal, compensation on / off,
+target splits, reversal horizons, their quadratic target prediction and force tolerance, and taps at
+their off and on values, each declared actuator model, the motor's regenerative limit active and
+faded, the slip limiter in and out of its range, missing wheel speeds and last commands, non-finite
+forces, resets); a twin controller with the readable layer in a closed loop; and CPython's
+``math.hypot`` for the kernel's ``py_hypot``. Equal bit for bit.
 """
 
 from __future__ import annotations
@@ -78,6 +77,7 @@ _OPTIONS = st.fixed_dictionaries({
     "torque_reversal": st.sampled_from([0, 1, 4]),
     "steer_quadratic": st.sampled_from([0, 1]),
     "torque_quadratic": st.sampled_from([0, 1]),
+    "reversal_force_n": st.sampled_from([0.0, 10.9, 200.0]),
     "taps": st.sampled_from([1, 2, 3]),
     "regen_fade_mps": st.sampled_from([0.0, 1.0, 5.0]),
     "observer_gain": st.sampled_from([0.0, 0.05, 1.0]),
@@ -95,6 +95,7 @@ def _calibration(o: dict) -> Calibration:
         compensation_torque_reversal_periods=o["torque_reversal"],
         compensation_steer_reversal_quadratic=o["steer_quadratic"],
         compensation_torque_reversal_quadratic=o["torque_quadratic"],
+        compensation_reversal_force_n=o["reversal_force_n"],
         compensation_steer_taps=o["taps"], compensation_torque_taps=o["taps"],
         regen_fade_mps=o["regen_fade_mps"], actuator_observer_gain=o["observer_gain"],
         slip_control_gain_nm_s=o["slip_gain"],

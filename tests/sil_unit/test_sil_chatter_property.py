@@ -11,7 +11,9 @@ below the handling limit (dlc-gentle, circle); ideal and realistic sensors with 
 setting (auto, on, off), preset and plant actuator mode, the ECU told the plant's actuator
 model. Not in the domain, because they do not meet the goal (docs/control.md, "Command
 chatter: what is left"): the maneuvers at or beyond the handling limit (dlc, slalom,
-step-yaw, dlc-limit: 3-11 % with lagging actuators).
+step-yaw, dlc-limit). With the default options the limit dlc and the slalom now meet it
+(1.0-1.7 % over seeds 0-3), but not every option sampled here does: objective jz and
+compensation off 4.0-4.7 %, the step yaw's seed 1 2.4 %.
 """
 
 from __future__ import annotations
