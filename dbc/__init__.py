@@ -3,8 +3,13 @@
 See docs/can.md for the frame list, the E2E scheme, the receiver checks and the bus load.
 """
 
-from dbc import limits
-from dbc.codec import (
+# Before any kernel module loads: drop numba cache entries older than their sources.
+from dbc import kernel_cache as _kernel_cache
+
+_kernel_cache.refresh_product()
+
+from dbc import limits  # noqa: E402
+from dbc.codec import (  # noqa: E402
     COMMAND_FRAME_IDS,
     MAX_COUNTER_DELTA,
     SENSOR_FRAME_IDS,
@@ -24,7 +29,7 @@ from dbc.codec import (
     database,
     frame_from_raw,
 )
-from dbc.types import WHEELS, Commands, EcuMode, EcuStatus, Sensors
+from dbc.types import WHEELS, Commands, EcuMode, EcuStatus, Sensors  # noqa: E402
 
 __all__ = [
     "COMMAND_FRAME_IDS",

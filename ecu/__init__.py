@@ -12,7 +12,12 @@ ecu.calibration, ...) import without pulling in the solver stack.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+# Before any kernel module loads: drop numba cache entries older than their sources.
+from dbc import kernel_cache as _kernel_cache
+
+_kernel_cache.refresh_product()
+
+from typing import TYPE_CHECKING, Any  # noqa: E402
 
 if TYPE_CHECKING:
     from ecu.calibration import Calibration
