@@ -5,7 +5,8 @@ traceback, before anything starts. Here: the argparse flavour that prints that o
 line (:class:`OneLineParser`), closed numeric ranges that say themselves in ``--help``
 and in error messages (:class:`Range`, :func:`ranged`), and a TOML reader whose schema
 errors name the file, the key and what was expected (:func:`read_toml`,
-:func:`number_at`). Lives in ``dbc`` because both processes and the rig use it and
+:func:`number_at`), and the preset lookup (name or path) of the TOML loaders
+(:func:`preset_file`). Lives in ``dbc`` because both processes and the rig use it and
 ``dbc`` is the one package all of them may import.
 """
 
@@ -105,6 +106,24 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: not valid TOML ({exc})") from None
+
+
+def preset_file(name_or_path: str | Path, folder: Path, what: str) -> Path:
+    """The TOML file of a preset: a name without suffix is ``folder/NAME.toml``, else a path.
+
+    ``what`` names the kind in the error (``unknown vehicle preset 'x' (expected default,
+    paper or a path to a .toml file)``), which lists the presets ``folder`` holds. A path is
+    returned as given: reading it reports a missing or malformed file.
+    """
+    path = Path(name_or_path)
+    if path.suffix:
+        return path
+    preset = folder / f"{name_or_path}.toml"
+    if not preset.exists():
+        names = ", ".join(sorted(p.stem for p in folder.glob("*.toml")))
+        raise InputError(f"unknown {what} preset {str(name_or_path)!r} (expected {names} or a "
+                         "path to a .toml file)")
+    return preset
 
 
 def number_at(doc: Mapping[str, Any], path: Path, section: str | None, key: str, rng: Range,

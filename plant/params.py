@@ -16,6 +16,7 @@ from dbc.validate import (
     InputError,
     Range,
     number_at,
+    preset_file,
     read_toml,
     unknown_keys,
 )
@@ -150,12 +151,7 @@ class VehicleParams:
     @classmethod
     def load(cls, name_or_path: str | Path = "default") -> VehicleParams:
         """Load a preset by name ("default", "paper") or a TOML file by path."""
-        path = Path(name_or_path)
-        if not path.suffix:
-            path = PRESET_DIR / f"{name_or_path}.toml"
-            if not path.exists():
-                raise InputError(f"unknown vehicle preset {str(name_or_path)!r} (expected "
-                                 "default, paper or a path to a .toml file)")
+        path = preset_file(name_or_path, PRESET_DIR, "vehicle")
         d = read_toml(path)
         validate_preset(d, path)
         try:

@@ -21,6 +21,7 @@ from dbc.validate import (
     InputError,
     Range,
     number_at,
+    preset_file,
     read_toml,
 )
 
@@ -243,12 +244,7 @@ class Calibration:
     @classmethod
     def load(cls, name_or_path: str | Path = "default") -> Calibration:
         """Load a calibration by preset name ("default", "paper") or TOML path."""
-        path = Path(name_or_path)
-        if not path.suffix:
-            path = _HERE / f"{name_or_path}.toml"
-            if not path.exists():
-                raise InputError(f"unknown calibration preset {str(name_or_path)!r} (expected "
-                                 "default, paper or a path to a .toml file)")
+        path = preset_file(name_or_path, _HERE, "calibration")
         doc = read_toml(path)
         name = doc.get("name", path.stem)
         if not isinstance(name, str):

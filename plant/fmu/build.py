@@ -7,7 +7,8 @@ import tempfile
 from pathlib import Path
 
 import plant
-from plant.params import VehicleParams
+from dbc.validate import preset_file
+from plant.params import PRESET_DIR, VehicleParams
 
 _SLAVE = Path(__file__).with_name("slave.py")
 _SCRIPT_NAME = "vehicle_plant.py"
@@ -16,9 +17,7 @@ _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc")
 
 def preset_path(vehicle: str) -> Path:
     """The TOML file of a preset name or path (loaded once here so a bad one fails early)."""
-    path = Path(vehicle)
-    if not path.suffix:
-        path = Path(str(plant.__file__)).parent / "presets" / f"{vehicle}.toml"
+    path = preset_file(vehicle, PRESET_DIR, "vehicle")
     VehicleParams.load(path)
     return path
 
