@@ -5,11 +5,11 @@ cost about 60 ms of every start). The resolved specs are plain data, so they are
 once under ``$SIL_CACHE_DIR/dbc`` (default ``~/.cache/fourwis-sil/dbc``), keyed by a SHA-256
 of the files the specs are made from (``dbc.spec.spec_sources``: the DBC, ``dbc/spec.py``,
 ``dbc/e2e.py``) and cantools' DBC parser, so a change to any of them resolves afresh. An
-entry is written to a temporary file and renamed into place, carries a SHA-256 of its
-payload (a truncated or corrupt entry is ignored and rewritten), and the other entries of
-the folder are deleted on write (one DBC, one entry). ``$SIL_CACHE_MAX_MB`` set to 0 turns
-the disk cache off, as for the maneuver cache. An unreadable or unwritable cache only
-costs the parse.
+entry is written to a temporary file and renamed into place and carries a SHA-256 of its
+payload (``dbc.disk_cache``: a truncated or corrupt entry is ignored and rewritten); the
+other entries of the folder are deleted on write (one DBC, one entry).
+``$SIL_CACHE_MAX_MB`` set to 0 turns the disk cache off, as for the maneuver cache. An
+unreadable or unwritable cache only costs the parse.
 """
 
 from __future__ import annotations
@@ -18,22 +18,21 @@ import contextlib
 import hashlib
 import importlib.util
 import os
-import pickle
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-DIR_ENV = "SIL_CACHE_DIR"
-MAX_MB_ENV = "SIL_CACHE_MAX_MB"
+from dbc import disk_cache
+from dbc.disk_cache import DIR_ENV, MAX_MB_ENV
+
+__all__ = ["DIR_ENV", "MAGIC", "MAX_MB_ENV", "cache_dir", "cached", "enabled", "key", "load",
+           "store"]
+
 MAGIC = b"FWSD1\n"
-_DIGEST_LEN = 32
 
 
 def cache_dir() -> Path:
-    base = os.environ.get(DIR_ENV)
-    root = Path(base) if base else Path.home() / ".cache" / "fourwis-sil"
-    return root / "dbc"
+    return disk_cache.cache_root() / "dbc"
 
 
 def enabled() -> bool:
@@ -57,12 +56,7 @@ def _parser_sources() -> list[Path]:
 def key(sources: list[Path]) -> str:
     """SHA-256 over the given files (``dbc.spec.spec_sources``) and cantools' DBC parser."""
     h = hashlib.sha256()
-    for path in [*sources, *_parser_sources()]:
-        h.update(path.name.encode())
-        try:
-            h.update(path.read_bytes())
-        except OSError:
-            h.update(b"<missing>")
+    disk_cache.hash_files(h, [*sources, *_parser_sources()])
     return h.hexdigest()[:32]
 
 
@@ -72,32 +66,13 @@ def load(path: Path) -> Any | None:
         blob = path.read_bytes()
     except OSError:
         return None
-    head = len(MAGIC) + _DIGEST_LEN
-    if len(blob) < head or not blob.startswith(MAGIC):
-        return None
-    payload = blob[head:]
-    if hashlib.sha256(payload).digest() != blob[len(MAGIC):head]:
-        return None
-    try:
-        return pickle.loads(payload)
-    except Exception:  # an entry pickled by other code under the same key: rebuild
-        return None
+    return disk_cache.decode(blob, MAGIC)
 
 
 def store(path: Path, value: Any) -> None:
     """Write ``value`` atomically and delete the folder's other entries; errors are ignored."""
-    payload = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
-    blob = MAGIC + hashlib.sha256(payload).digest() + payload
     with contextlib.suppress(OSError):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".pickle")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(blob)
-            os.replace(tmp, path)
-        finally:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
+        disk_cache.write_atomic(path, disk_cache.encode(value, MAGIC))
         for other in path.parent.glob("specs-*.pickle"):
             if other != path:
                 with contextlib.suppress(OSError):

@@ -12,7 +12,8 @@ after every write the entries are kept newest-first up to the bound, the rest de
 (least recently used first). Several processes may use one folder at once: an entry is
 written to a temporary file and renamed into place (readers see a whole entry or none),
 and pruning skips entries that vanish under it. Each entry carries a SHA-256 of its
-payload, so a truncated or corrupt entry is detected, deleted and rebuilt. An unreadable
+payload, so a truncated or corrupt entry is detected, deleted and rebuilt (the entry
+format and the atomic write are ``dbc.disk_cache``'s, shared with the codec's cache). An unreadable
 or unwritable cache only costs the build.
 """
 
@@ -23,12 +24,12 @@ import functools
 import hashlib
 import json
 import os
-import pickle
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
+from dbc import disk_cache
+from dbc.disk_cache import DIR_ENV, MAX_MB_ENV
 from dbc.validate import InputError
 from sil.scenario import maneuvers
 from sil.scenario.maneuvers import Maneuver
@@ -36,20 +37,19 @@ from sil.scenario.maneuvers import Maneuver
 _ROOT = Path(__file__).resolve().parents[2]
 _CODE = (*sorted((_ROOT / "sil" / "scenario").glob("*.py")), _ROOT / "ecu" / "reference.py")
 
-DIR_ENV = "SIL_CACHE_DIR"
-MAX_MB_ENV = "SIL_CACHE_MAX_MB"
+__all__ = ["DEFAULT_MAX_MB", "DIR_ENV", "MAGIC", "MAX_MB_ENV", "STALE_TMP_S", "build",
+           "cache_dir", "code_hash", "decode", "encode", "entry_path", "key", "load",
+           "max_bytes", "prune", "store"]
+
 DEFAULT_MAX_MB = 64.0
 #: an entry file: this magic, the SHA-256 of the payload (32 bytes), the pickled Maneuver
 MAGIC = b"FWSM1\n"
-_DIGEST_LEN = 32
 #: a temporary file older than this is a writer's leftover (killed between write and rename)
 STALE_TMP_S = 600.0
 
 
 def cache_dir() -> Path:
-    base = os.environ.get(DIR_ENV)
-    root = Path(base) if base else Path.home() / ".cache" / "fourwis-sil"
-    return root / "maneuvers"
+    return disk_cache.cache_root() / "maneuvers"
 
 
 def max_bytes() -> int:
@@ -71,9 +71,7 @@ def max_bytes() -> int:
 def code_hash() -> str:
     """Hash of the source that determines a built maneuver."""
     h = hashlib.sha256()
-    for path in _CODE:
-        h.update(path.name.encode())
-        h.update(path.read_bytes())
+    disk_cache.hash_files(h, _CODE)
     return h.hexdigest()[:16]
 
 
@@ -87,22 +85,12 @@ def entry_path(name: str, **kwargs: float | int | str) -> Path:
 
 
 def encode(man: Maneuver) -> bytes:
-    payload = pickle.dumps(man, protocol=pickle.HIGHEST_PROTOCOL)
-    return MAGIC + hashlib.sha256(payload).digest() + payload
+    return disk_cache.encode(man, MAGIC)
 
 
 def decode(blob: bytes) -> Maneuver | None:
     """The Maneuver in an entry, or None when the entry is truncated, corrupt or foreign."""
-    head = len(MAGIC) + _DIGEST_LEN
-    if len(blob) <= head or not blob.startswith(MAGIC):
-        return None
-    payload = blob[head:]
-    if hashlib.sha256(payload).digest() != blob[len(MAGIC):head]:
-        return None
-    try:
-        man = pickle.loads(payload)
-    except Exception:  # a payload of other code: unpickling can raise almost anything
-        return None
+    man = disk_cache.decode(blob, MAGIC)
     return man if isinstance(man, Maneuver) else None
 
 
@@ -127,15 +115,7 @@ def store(path: Path, man: Maneuver, limit: int) -> None:
     if len(blob) > limit:
         return
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(blob)
-            os.replace(tmp, path)  # atomic: parallel runs never read a half-written file
-        except BaseException:
-            _unlink(Path(tmp))
-            raise
+        disk_cache.write_atomic(path, blob)
     except OSError:
         return
     prune(path.parent, limit)
@@ -158,7 +138,7 @@ def prune(folder: Path, limit: int, now: float | None = None) -> list[Path]:
         except OSError:  # gone since the listing
             continue
         path = Path(item.path)
-        if item.name.endswith(".tmp"):
+        if item.name.endswith(disk_cache.TMP_SUFFIX):
             if now - st.st_mtime > STALE_TMP_S and _unlink(path):
                 removed.append(path)
         elif item.name.endswith(".pickle") and item.is_file(follow_symlinks=False):
