@@ -59,7 +59,7 @@ KERNEL_MODULES: tuple[str, ...] = (
     "plant/actuators.py",
     "plant/fmu/host.py",
     "plant/model.py",
-    "plant/sensors.py",
+    "plant/sensor_kernels.py",
     "plant/sim.py",
     "plant/tire.py",
     "sil/scenario/_geometry_kernels.py",

@@ -30,322 +30,57 @@ Same spec and seed give identical frames; the model draws its randomness from on
 ``Generator`` in a fixed order. Values come from the ``[sensors]`` section of the preset
 TOML (docs/plant.md names the parts); a bad key, type or negative sigma raises
 :class:`SensorConfigError` naming the file and key.
+
+This module is the model (:class:`SensorModel`: the draws, the state, the per-field
+``measure`` and the flat-vector ``measure_vector`` paths, tested equal); the ``[sensors]``
+schema is ``plant.sensor_spec`` and the compiled per-sample arithmetic with its readable
+forms ``plant.sensor_kernels``. Their names are importable from here as before.
 """
 
 from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field, fields
-from pathlib import Path
-from typing import Any
 
 import numpy as np
-from numba import njit
 
-from dbc.types import Sensors, sensor_channel
+from dbc.types import Sensors
+from plant.sensor_kernels import (
+    _ARRAYS,
+    _MODEL_CHANNELS,
+    _N,
+    _NORMALS_PER_BLOCK,
+    _SCALARS,
+    _WHEEL_SPEED,
+    GRAVITY_MPS2,
+    _analogue,
+    _analogue_reference,
+    _encoder_step,
+    _measure_step,
+)
+from plant.sensor_spec import (
+    _GROUPS,
+    ChannelSpec,
+    SensorConfigError,
+    SensorSpec,
+    WheelSpeedSpec,
+)
 
-GRAVITY_MPS2 = 9.81
+__all__ = [
+    "GRAVITY_MPS2",
+    "MODES",
+    "_N",
+    "_NORMALS_PER_BLOCK",
+    "ChannelSpec",
+    "SensorConfigError",
+    "SensorModel",
+    "SensorSpec",
+    "WheelSpeedSpec",
+    "_analogue",
+    "_analogue_reference",
+]
+
 MODES = ("ideal", "realistic")
-
-#: Analogue channel groups: TOML table -> (unit suffix, the Sensors fields it covers).
-#: "imu" groups are specified by noise density and bandwidth, the others by white sigma.
-_GROUPS: dict[str, tuple[str, tuple[str, ...], bool]] = {
-    "accel": ("mps2", ("ax_mps2", "ay_mps2", "az_mps2"), True),
-    "gyro": ("rad_s", ("yaw_rate_rad_s", "roll_rate_rad_s", "pitch_rate_rad_s"), True),
-    "ins_roll_pitch": ("rad", ("roll_rad", "pitch_rad"), False),
-    "ins_heading": ("rad", ("heading_rad",), False),
-    "ins_velocity": ("mps", ("vx_mps", "vy_mps"), False),
-    "ins_position": ("m", ("x_m", "y_m"), False),
-    "susp_travel": ("m", ("susp_travel_m",), False),
-    "steer": ("rad", ("steer_rad",), False),
-    "torque": ("nm", ("torque_nm",), False),
-    "wheel_load": ("n", ("wheel_load_n",), False),
-}
-#: Order of the channels in the model's flat vectors (per-wheel fields take 4 slots).
-_SCALARS = ("ax_mps2", "ay_mps2", "az_mps2", "yaw_rate_rad_s", "roll_rate_rad_s",
-            "pitch_rate_rad_s", "roll_rad", "pitch_rad", "heading_rad", "vx_mps", "vy_mps",
-            "x_m", "y_m")
-_ARRAYS = ("susp_travel_m", "steer_rad", "torque_nm", "wheel_load_n")
-_N = len(_SCALARS) + 4 * len(_ARRAYS)
-_I_ROLL, _I_PITCH = _SCALARS.index("roll_rad"), _SCALARS.index("pitch_rad")
-_I_AX, _I_AY = _SCALARS.index("ax_mps2"), _SCALARS.index("ay_mps2")
-_I_HEADING = _SCALARS.index("heading_rad")
-_I_VX, _I_VY = _SCALARS.index("vx_mps"), _SCALARS.index("vy_mps")
-
-
-# where the model's channels (_SCALARS, _ARRAYS) and the wheel speeds sit in the flat
-# Sensors vector of dbc.types
-_MODEL_CHANNELS = np.array(
-    [sensor_channel(f) for f in _SCALARS] + [sensor_channel(f, w) for f in _ARRAYS
-                                             for w in range(4)], dtype=np.int64)
-_WHEEL_SPEED = slice(sensor_channel("wheel_speed_rad_s", 0),
-                     sensor_channel("wheel_speed_rad_s", 3) + 1)
-_NORMALS_PER_BLOCK = 128  # measurements' worth of normals drawn at once
-
-
-class SensorConfigError(ValueError):
-    """A bad ``[sensors]`` section: the message names the file and the key."""
-
-
-@dataclass(frozen=True)
-class ChannelSpec:
-    """Error model of one group of analogue channels, SI units (see the module docstring)."""
-
-    part: str = ""
-    white_sigma: float = 0.0
-    bias_sigma: float = 0.0
-    drift_sigma: float = 0.0
-    drift_tau_s: float = 0.0
-    resolution: float = 0.0
-    noise_density: float = 0.0  # IMU groups: per sqrt(Hz)
-    bandwidth_hz: float = 0.0  # IMU groups: output filter bandwidth
-
-    @property
-    def sample_sigma(self) -> float:
-        """White-noise sigma of one output sample."""
-        if self.noise_density > 0.0:
-            return self.noise_density * math.sqrt(0.5 * math.pi * self.bandwidth_hz)
-        return self.white_sigma
-
-
-@dataclass(frozen=True)
-class WheelSpeedSpec:
-    """Active wheel-speed sensor over a tone wheel, read by the ECU's capture timer."""
-
-    part: str = ""
-    teeth: int = 48
-    method: str = "period"
-    window_s: float = 0.010
-    timer_resolution_s: float = 0.0
-    tooth_pitch_error_sigma_rad: float = 0.0
-
-    @property
-    def pitch_rad(self) -> float:
-        return 2.0 * math.pi / self.teeth
-
-
-@dataclass(frozen=True)
-class SensorSpec:
-    """Every sensor of the car: the ``[sensors]`` section of a preset TOML."""
-
-    accel: ChannelSpec = field(default_factory=ChannelSpec)
-    gyro: ChannelSpec = field(default_factory=ChannelSpec)
-    ins_roll_pitch: ChannelSpec = field(default_factory=ChannelSpec)
-    ins_heading: ChannelSpec = field(default_factory=ChannelSpec)
-    ins_velocity: ChannelSpec = field(default_factory=ChannelSpec)
-    ins_position: ChannelSpec = field(default_factory=ChannelSpec)
-    susp_travel: ChannelSpec = field(default_factory=ChannelSpec)
-    steer: ChannelSpec = field(default_factory=ChannelSpec)
-    torque: ChannelSpec = field(default_factory=ChannelSpec)
-    wheel_load: ChannelSpec = field(default_factory=ChannelSpec)
-    wheel_speed: WheelSpeedSpec = field(default_factory=WheelSpeedSpec)
-
-    @classmethod
-    def from_toml(cls, table: Any, source: str | Path = "<sensors>") -> SensorSpec:
-        """Validate and convert a parsed ``[sensors]`` table (keys carry their SI unit)."""
-        where = str(source)
-
-        def fail(key: str, what: str) -> SensorConfigError:
-            return SensorConfigError(f"{where}: sensors.{key}: {what}")
-
-        if not isinstance(table, dict):
-            raise fail("", "must be a table")
-        unknown = set(table) - set(_GROUPS) - {"wheel_speed"}
-        if unknown:
-            raise fail(sorted(unknown)[0], f"unknown sensor group (known: "
-                       f"{', '.join(sorted([*_GROUPS, 'wheel_speed']))})")
-        kw: dict[str, Any] = {}
-        for group, (unit, _, imu) in _GROUPS.items():
-            sub = table.get(group, {})
-            if not isinstance(sub, dict):
-                raise fail(group, "must be a table")
-            keys = {f"bias_sigma_{unit}": "bias_sigma", f"drift_sigma_{unit}": "drift_sigma",
-                    "drift_tau_s": "drift_tau_s", f"resolution_{unit}": "resolution"}
-            if imu:
-                keys[f"noise_density_{unit}_per_rthz"] = "noise_density"
-                keys["bandwidth_hz"] = "bandwidth_hz"
-            else:
-                keys[f"white_sigma_{unit}"] = "white_sigma"
-            vals: dict[str, Any] = {"part": _part(sub, f"{group}.part", fail)}
-            for key, value in sub.items():
-                if key == "part":
-                    continue
-                if key not in keys:
-                    raise fail(f"{group}.{key}", f"unknown key (known: part, "
-                               f"{', '.join(sorted(keys))})")
-                vals[keys[key]] = _nonneg(value, f"{group}.{key}", fail)
-            spec = ChannelSpec(**vals)
-            if spec.drift_sigma > 0.0 and spec.drift_tau_s <= 0.0:
-                raise fail(f"{group}.drift_tau_s", "must be > 0 when a drift sigma is given")
-            if spec.noise_density > 0.0 and spec.bandwidth_hz <= 0.0:
-                raise fail(f"{group}.bandwidth_hz", "must be > 0 when a noise density is given")
-            kw[group] = spec
-        kw["wheel_speed"] = _wheel_speed(table.get("wheel_speed", {}), fail)
-        return cls(**kw)
-
-
-def _part(sub: dict, key: str, fail) -> str:
-    v = sub.get("part", "")
-    if not isinstance(v, str):
-        raise fail(key, f"must be a string, got {v!r}")
-    return v
-
-
-def _nonneg(value: Any, key: str, fail) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise fail(key, f"must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v < 0.0:
-        raise fail(key, f"must be a finite number >= 0, got {value!r}")
-    return v
-
-
-def _wheel_speed(sub: Any, fail) -> WheelSpeedSpec:
-    if not isinstance(sub, dict):
-        raise fail("wheel_speed", "must be a table")
-    known = {f.name for f in fields(WheelSpeedSpec)}
-    vals: dict[str, Any] = {}
-    for key, value in sub.items():
-        k = f"wheel_speed.{key}"
-        if key not in known:
-            raise fail(k, f"unknown key (known: {', '.join(sorted(known))})")
-        if key == "part":
-            vals[key] = _part(sub, k, fail)
-        elif key == "teeth":
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise fail(k, f"must be an integer >= 1, got {value!r}")
-            vals[key] = value
-        elif key == "method":
-            if value not in ("period", "count"):
-                raise fail(k, f"must be \"period\" or \"count\", got {value!r}")
-            vals[key] = value
-        else:
-            vals[key] = _nonneg(value, k, fail)
-    spec = WheelSpeedSpec(**vals)
-    if spec.window_s <= 0.0:
-        raise fail("wheel_speed.window_s", "must be > 0")
-    return spec
-
-
-def _analogue_reference(y_true: np.ndarray, n: np.ndarray, bias: np.ndarray,
-                        drift: np.ndarray, phi: np.ndarray, q: np.ndarray, white: np.ndarray,
-                        quantised: np.ndarray, res_safe: np.ndarray,
-                        advance: bool) -> np.ndarray:
-    """The analogue channels' measurement (module docstring), in numpy: the readable form
-    and the oracle of ``_analogue``. ``n`` holds the drift normals, then the white ones;
-    ``drift`` is advanced in place when ``advance``."""
-    if advance:
-        drift[:] = phi * drift + q * n[:_N]
-    err = bias + drift + white * n[_N:]
-    err[_I_AX] += GRAVITY_MPS2 * err[_I_PITCH]
-    err[_I_AY] -= GRAVITY_MPS2 * err[_I_ROLL]
-    e_h = err[_I_HEADING]
-    err[_I_VX] += e_h * y_true[_I_VY]
-    err[_I_VY] -= e_h * y_true[_I_VX]
-    y = y_true + err
-    return np.where(quantised, np.round(y / res_safe) * res_safe, y)
-
-
-@njit(cache=True)
-def _analogue(y_true: np.ndarray, n: np.ndarray, bias: np.ndarray, drift: np.ndarray,
-              phi: np.ndarray, q: np.ndarray, white: np.ndarray, quantised: np.ndarray,
-              res_safe: np.ndarray, advance: bool) -> np.ndarray:
-    """``_analogue_reference`` element by element, the same operations in the same order
-    (bit-identical, tested): one call instead of a dozen small numpy operations."""
-    m = y_true.size
-    if advance:
-        for i in range(m):
-            drift[i] = phi[i] * drift[i] + q[i] * n[i]
-    err = np.empty(m)
-    for i in range(m):
-        err[i] = bias[i] + drift[i] + white[i] * n[m + i]
-    err[_I_AX] += GRAVITY_MPS2 * err[_I_PITCH]
-    err[_I_AY] -= GRAVITY_MPS2 * err[_I_ROLL]
-    e_h = err[_I_HEADING]
-    vx, vy = y_true[_I_VX], y_true[_I_VY]
-    err[_I_VX] += e_h * vy
-    err[_I_VY] -= e_h * vx
-    y = np.empty(m)
-    for i in range(m):
-        v = y_true[i] + err[i]
-        y[i] = np.rint(v / res_safe[i]) * res_safe[i] if quantised[i] else v
-    return y
-
-
-@njit(cache=True)
-def _measure_step(truth: np.ndarray, out: np.ndarray, perm: np.ndarray, wheel_speed_at: int,
-                  n: np.ndarray, bias: np.ndarray, drift: np.ndarray, phi: np.ndarray,
-                  q: np.ndarray, white: np.ndarray, quantised: np.ndarray,
-                  res_safe: np.ndarray, angle: np.ndarray, omega_last: np.ndarray,
-                  omega_out: np.ndarray, edge_index: np.ndarray, edge_time: np.ndarray,
-                  ref_index: np.ndarray, ref_time: np.ndarray, tooth_error: np.ndarray,
-                  pitch: float, count_method: bool, window_s: float, resolution_s: float,
-                  t_s: float, dt: float) -> None:
-    """``SensorModel.measure_vector_reference`` for a sample after the first (dt > 0) in
-    one call: the analogue channels (``_analogue``) and the wheel-speed sensors
-    (``_encoder_step``) with the same operations in the same order (tested equal)."""
-    y = _analogue(truth[perm], n, bias, drift, phi, q, white, quantised, res_safe, True)
-    for i in range(perm.size):
-        out[perm[i]] = y[i]
-    omega = truth[wheel_speed_at : wheel_speed_at + 4].copy()
-    _encoder_step(angle, omega_last, omega, omega_out, edge_index, edge_time, ref_index,
-                  ref_time, tooth_error, pitch, count_method, window_s, resolution_s, t_s, dt)
-    omega_last[:] = omega
-    out[wheel_speed_at : wheel_speed_at + 4] = omega_out
-
-
-@njit(cache=True)
-def _stamp(t: float, resolution_s: float) -> float:
-    return math.floor(t / resolution_s + 1e-9) * resolution_s if resolution_s > 0.0 else t
-
-
-@njit(cache=True)
-def _encoder_step(angle: np.ndarray, omega_last: np.ndarray, omega: np.ndarray,
-                  out: np.ndarray, edge_index: np.ndarray, edge_time: np.ndarray,
-                  ref_index: np.ndarray, ref_time: np.ndarray, tooth_error: np.ndarray,
-                  pitch: float, count_method: bool, window_s: float, resolution_s: float,
-                  t_s: float, dt: float) -> None:
-    """One window (dt > 0) of the four wheel-speed sensors and their evaluation, state
-    updated in place: ``SensorModel._wheel_speeds_reference`` after its first sample, the
-    same operations in the same order (tested bit-identical)."""
-    z = tooth_error.shape[1]
-    t0 = t_s - dt
-    for w in range(4):
-        a0 = angle[w]
-        a1 = a0 + 0.5 * (omega_last[w] + omega[w]) * dt
-        angle[w] = a1
-        j = j0 = edge_index[w]
-        crossed = j
-        if a1 > a0:  # forward: edges j+1, j+2, ... up to a1
-            while (j + 1) * pitch + tooth_error[w, (j + 1) % z] <= a1:
-                j += 1
-            crossed = j
-        elif a1 < a0:  # backward: edges j, j-1, ...
-            while j * pitch + tooth_error[w, j % z] > a1:
-                j -= 1
-            crossed = j + 1
-        count = j - j0
-        if count:
-            ang = crossed * pitch + tooth_error[w, crossed % z]
-            edge_time[w] = _stamp(t0 + dt * (ang - a0) / (a1 - a0), resolution_s)
-            edge_index[w] = j
-        if count_method:
-            out[w] = count * pitch / window_s
-            continue
-        t_ref = ref_time[w]
-        if count:
-            t_new = edge_time[w]
-            if t_ref == t_ref and t_new > t_ref:
-                out[w] = (j - ref_index[w]) * pitch / (t_new - t_ref)
-            ref_index[w] = j
-            ref_time[w] = t_new
-        elif t_ref == t_ref:
-            cap = pitch / max(t_s - t_ref, 1e-9)
-            if abs(out[w]) > cap:
-                out[w] = math.copysign(cap, out[w])
-        elif out[w] != 0.0:
-            out[w] = 0.0
 
 
 class SensorModel:
