@@ -25,29 +25,51 @@ Usage:
 
 The real-time figures come with the ECU's side of the sensor-to-command path (its record:
 newest sensor frame received -> computation starts, the computation, -> last frame sent).
+
+The anchors are timed in ``bench/anchors.py``, the figures in ``bench/figures.py``; this
+script puts them side by side, judges the goals and keeps the record (the anchors' and
+figures' names stay importable from here).
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
 import datetime as dt
-import gc
-import json
 import math
 import os
 import platform
-import subprocess
 import sys
-import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from bench.anchors import commonroad_mb_rtf, piqp_solve_us, ref_loop_s  # noqa: E402
+from bench.figures import (  # noqa: E402
+    _breakdown_note,
+    _stall_note,
+    controller_step_us,
+    lockstep_loop_rtf,
+    plant_rtf,
+    realtime_figures,
+    startup_figures,
+    study_s,
+)
+
+__all__ = [
+    "Figure",
+    "commonroad_mb_rtf",
+    "controller_step_us",
+    "lockstep_loop_rtf",
+    "main",
+    "piqp_solve_us",
+    "plant_rtf",
+    "realtime_figures",
+    "ref_loop_s",
+    "startup_figures",
+    "study_s",
+]
 
 RESULTS = ROOT / "bench" / "results.md"
 
@@ -76,263 +98,6 @@ class Figure:
         verdict = {True: "met", False: "NOT met", None: "-"}[self.met]
         return (f"{self.name:34s} {val:>16s}  {anc:28s} {ratio:>8s}  {self.goal:26s} "
                 f"{verdict:7s} {self.note}")
-
-
-# --------------------------------------------------------------------------- anchors
-def ref_loop_s(repeats: int = 3) -> float:
-    """Best-of-N wall time of a plain Python loop of 1M ``s += i``."""
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        s = 0
-        for i in range(1_000_000):
-            s += i
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-def commonroad_mb_rtf(sim_s: float) -> float:
-    """Real-time factor of the CommonRoad MB model, RK4 at 1 ms, gentle sine steering."""
-    from vehiclemodels.init_mb import init_mb
-    from vehiclemodels.parameters_vehicle2 import parameters_vehicle2
-    from vehiclemodels.vehicle_dynamics_mb import vehicle_dynamics_mb
-
-    p = parameters_vehicle2()
-    x = np.asarray(init_mb([0.0, 0.0, 0.0, 22.2, 0.0, 0.0, 0.0], p), dtype=float)
-    h = 0.001
-
-    def f(state: np.ndarray, u: list[float]) -> np.ndarray:
-        return np.asarray(vehicle_dynamics_mb(state, u, p), dtype=float)
-
-    n = round(sim_s / h)
-    t0 = time.perf_counter()
-    for k in range(n):
-        u = [0.05 * math.sin(2.0 * math.pi * 0.4 * k * h), 0.0]
-        k1 = f(x, u)
-        k2 = f(x + 0.5 * h * k1, u)
-        k3 = f(x + 0.5 * h * k2, u)
-        k4 = f(x + h * k3, u)
-        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    wall = time.perf_counter() - t0
-    if not np.all(np.isfinite(x)):
-        raise RuntimeError("CommonRoad MB diverged")
-    return sim_s / wall
-
-
-def _ecu_shaped_qp(rng: np.random.Generator, edges: int = 8) -> tuple[np.ndarray, ...]:
-    """P, c, G, h of an allocation-shaped QP: 8 scaled forces, ``edges`` polygon rows per
-    wheel (8: the octagon, the size the goal names; 24: the AFV polygons the default ECU
-    solves)."""
-    a, b, half_track = 1.2, 1.5, 0.8
-    delta = rng.uniform(-0.1, 0.1, 4)
-    pos = [(a, half_track), (a, -half_track), (-b, half_track), (-b, -half_track)]
-    M = np.zeros((3, 8))
-    for i, (px, py) in enumerate(pos):
-        cd, sd = math.cos(delta[i]), math.sin(delta[i])
-        M[:, 2 * i] = (cd, sd, px * sd - py * cd)
-        M[:, 2 * i + 1] = (-sd, cd, px * cd + py * sd)
-    scale = np.repeat(rng.uniform(2500.0, 4500.0, 4), 2)
-    Ms = M * scale / np.array([15000.0, 15000.0, 20000.0])[:, None]
-    d = rng.uniform(-0.5, 0.5, 3)
-    W = np.diag([1.0, 1.0, 1.0])
-    P = 2.0 * Ms.T @ W @ Ms + 2e-3 * np.eye(8)
-    c = -2.0 * Ms.T @ W @ d
-    ang = np.arange(edges) * (2.0 * math.pi / edges)
-    normals = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    G = np.zeros((4 * edges, 8))
-    for i in range(4):
-        G[edges * i:edges * i + edges, 2 * i:2 * i + 2] = normals
-    h = np.full(4 * edges, math.cos(math.pi / edges))
-    return P, c, G, h
-
-
-def piqp_solve_us(n: int, edges: int = 8) -> tuple[float, float]:
-    """p50, p99 of a bare piqp update+solve (us) over n allocation-shaped problems."""
-    import piqp
-
-    rng = np.random.default_rng(7)
-    problems = [_ecu_shaped_qp(rng, edges) for _ in range(n)]
-    s = piqp.DenseSolver()
-    s.settings.max_iter = 50
-    s.settings.eps_abs = 1e-8
-    s.settings.eps_rel = 1e-9
-    P, c, G, h = problems[0]
-    s.setup(P, c, None, None, G, None, h)
-    s.solve()
-    times = np.empty(n)
-    for k, (P, c, G, h) in enumerate(problems):
-        t0 = time.perf_counter()
-        s.update(P=P, c=c, G=G, h_u=h)
-        s.solve()
-        times[k] = time.perf_counter() - t0
-    us = times * 1e6
-    return float(np.percentile(us, 50)), float(np.percentile(us, 99))
-
-
-# --------------------------------------------------------------------------- figures
-def plant_rtf(sim_s: float, repeats: int) -> float:
-    """Median real-time factor of the plant: command + advance(10 ms) + sensors()."""
-    from plant import Plant, VehicleParams
-
-    params = VehicleParams.load("default")
-    Plant(params).advance(0.001)
-    rtfs = []
-    for _ in range(repeats):
-        p = Plant(params, vx0=22.22, dt=0.001)
-        n = round(sim_s / 0.01)
-        t0 = time.perf_counter()
-        for k in range(n):
-            d = math.radians(2.0) * math.sin(2 * math.pi * k * 0.01 / 2.5)
-            p.command(torque_nm=[60.0] * 4, steer_rad=[d, d, 0.0, 0.0])
-            p.advance(0.010)
-            p.sensors()
-        rtfs.append(sim_s / (time.perf_counter() - t0))
-    return float(np.median(rtfs))
-
-
-def lockstep_loop_rtf(repeats: int) -> tuple[float, float]:
-    """Median real-time factor of the lockstep DLC loop (set-up excluded), and its sim time."""
-    from sil.rig.config import RunConfig
-    from sil.rig.lockstep import run_lockstep
-    from sil.scenario import maneuvers
-
-    cfg = RunConfig(maneuver="dlc", mode="lockstep")
-    man = maneuvers.build("dlc", speed_mps=cfg.speed_mps)
-    rtfs = []
-    for _ in range(repeats):
-        with tempfile.TemporaryDirectory() as tmp:
-            raw = run_lockstep(cfg, man.reference, man.duration_s, Path(tmp))
-        rtfs.append(man.duration_s / raw.loop_wall_s)
-    return float(np.median(rtfs)), man.duration_s
-
-
-def controller_step_us(duration_s: float, passes: int) -> tuple[float, float, float]:
-    """p50, p99 of Controller.step over a recorded DLC, and the allocation's p50 (us)."""
-    from ecu import Calibration, Controller, Options
-    from plant import Plant, VehicleParams
-    from sil.scenario.maneuvers import build_dlc
-
-    speed = 80.0 / 3.6
-    man = build_dlc(speed_mps=speed)
-    ref = man.reference
-    plant = Plant(VehicleParams.load("default"), vx0=speed, actuators="hardware")
-    ctl = Controller(Calibration.load("default"), Options())
-    trace = []
-    for _ in range(round(min(duration_s, man.duration_s) / 0.01)):
-        s = plant.sensors()
-        trace.append(copy.deepcopy(s))
-        out = ctl.step(s, ref)
-        plant.command(torque_nm=out.commands.torque_nm, steer_rad=out.commands.steer_rad)
-        plant.advance(0.01)
-    total: list[float] = []
-    alloc: list[float] = []
-    for _ in range(passes):
-        ctl = Controller(Calibration.load("default"), Options())
-        gc.collect()
-        for s in trace:
-            t0 = time.perf_counter()
-            out = ctl.step(s, ref)
-            total.append((time.perf_counter() - t0) * 1e6)
-            alloc.append(out.diagnostics.timing_us.get("allocation", math.nan))
-    return (float(np.percentile(total, 50)), float(np.percentile(total, 99)),
-            float(np.nanpercentile(alloc, 50)) if np.any(np.isfinite(alloc)) else math.nan)
-
-
-def _sil(args: list[str], timeout_s: float) -> tuple[float, dict, float]:
-    """Run ``sil ...`` as a fresh process; (wall s, summary, unix time at spawn)."""
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "run"
-        t_spawn = time.time()
-        t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "sil", *args, "--quiet", "--out", str(out)],
-                              capture_output=True, text=True, timeout=timeout_s, cwd=ROOT)
-        wall = time.perf_counter() - t0
-        path = out / "summary.json"
-        if not path.exists():
-            raise RuntimeError(f"sil {' '.join(args)} wrote no summary (rc {proc.returncode}): "
-                               f"{proc.stderr.strip().splitlines()[-1:]}")
-        summary = json.loads(path.read_text())
-        started = summary.get("started_unix_s")
-        if started is None or started < t_spawn:
-            # a summary this command did not write (a refused --out keeps the earlier one)
-            raise RuntimeError(f"sil {' '.join(args)}: summary.json is not from this run "
-                               f"(rc {proc.returncode})")
-        return wall, summary, t_spawn
-
-
-def startup_figures() -> tuple[float | None, float, float, float]:
-    """First-cycle delay, whole command with --no-plots, its time outside the loop, with plots.
-
-    Timed as a second start: the maneuver cache is filled first (as the first run of a
-    maneuver would), and numba's on-disk cache holds the kernels from the figures above.
-    """
-    from sil.rig.config import RunConfig
-    from sil.rig.run import build_maneuver
-
-    build_maneuver(RunConfig(maneuver="dlc", mode="lockstep"))
-    wall_np, summ, t_spawn = _sil(["run", "dlc", "--mode", "lockstep", "--no-plots"], 300)
-    first = summ.get("first_cycle_unix_s")
-    first_s = None if first is None else first - t_spawn
-    outside = wall_np - summ["loop_wall_s"]
-    wall_plots, _, _ = _sil(["run", "dlc", "--mode", "lockstep"], 300)
-    return first_s, wall_np, outside, wall_plots
-
-
-def realtime_figures(maneuver: str, duration_s: float | None) -> dict:
-    """ECU step p99, sensor-to-command p99 (from bus.blf) and overruns of a real-time run."""
-    args = ["run", maneuver, "--no-plots"]
-    if duration_s is not None:
-        args += ["--duration", str(duration_s)]
-    timeout = 120 + 3 * (duration_s or 20.0)
-    _, s, _ = _sil(args, timeout)
-    parts = s.get("ecu_latency_breakdown_ms") or {}
-    return {"step_p99_ms": s["ecu_step_ms"]["p99"], "s2c_p99_ms": s["sensor_to_command_ms"]["p99"],
-            "s2c_p50_ms": s["sensor_to_command_ms"]["p50"],
-            "overruns": s["overruns"], "missed": s["missed_command_periods"],
-            "sim_s": s["duration_s"], "transport": s["transport"],
-            "breakdown": {k: v.get("p50") for k, v in parts.items()},
-            "breakdown_p99": {k: v.get("p99") for k, v in parts.items()},
-            "gc": s.get("ecu_gc") or {}, "overrun_cycles": s.get("ecu_overrun_cycles") or []}
-
-
-def _stall_note(rt: dict) -> str:
-    """The ECU's collector in the deadline window, and how many overruns were the process
-    waiting for a core (compute wall time above twice its CPU time) rather than computing."""
-    gc = rt.get("gc") or {}
-    parts = []
-    if gc:
-        parts.append(f"gc passes in deadline window {gc.get('passes_in_deadline_window')}, "
-                     f"max pause {gc.get('max_pause_ms', math.nan):.2f} ms")
-    recs = rt.get("overrun_cycles") or []
-    if recs:
-        stalled = sum(r["compute_ms"] > 2.0 * r["compute_cpu_ms"] or
-                      r["release_to_compute_ms"] > 2.0 for r in recs)
-        parts.append(f"overruns with the ECU waiting (late start or descheduled compute): "
-                     f"{stalled} of {len(recs)}")
-    return "; ".join(parts)
-
-
-def _breakdown_note(rt: dict) -> str:
-    """The ECU's side of the sensor-to-command path, p50 (p99) per part."""
-    names = {"sensor_rx_to_compute": "rx->compute", "compute": "compute",
-             "compute_to_sent": "compute->sent"}
-    parts = [f"{names.get(k, k)} {v:.3f} ({rt['breakdown_p99'].get(k) or math.nan:.3f})"
-             for k, v in rt["breakdown"].items() if v is not None]
-    return "ECU side p50 (p99) ms: " + ", ".join(parts) if parts else ""
-
-
-def study_s(quick: bool) -> float:
-    with tempfile.TemporaryDirectory() as tmp:
-        args = [sys.executable, "-m", "sil", "study", "paper", "--out", str(Path(tmp) / "study"),
-                "--cache", str(Path(tmp) / "cache"), "--quiet"]
-        if quick:
-            args.append("--quick")
-        t0 = time.perf_counter()
-        proc = subprocess.run(args, capture_output=True, text=True, timeout=3600, cwd=ROOT)
-        wall = time.perf_counter() - t0
-        if proc.returncode != 0:
-            raise RuntimeError(f"study failed (rc {proc.returncode})")
-        return wall
 
 
 # --------------------------------------------------------------------------- main

@@ -17,6 +17,8 @@ import copy
 import gc
 import os
 import time
+from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 
@@ -43,6 +45,18 @@ def record(speed_mps: float, duration_s: float) -> tuple[list, object, float]:
     return trace, ref, e_max
 
 
+def replay(trace: list, ref: object, passes: int) -> Iterator[tuple[float, Any]]:
+    """A fresh default Controller stepping over the trace, ``passes`` times: per step its
+    wall time (us, perf_counter around ``step`` alone) and its output."""
+    for _ in range(passes):
+        ctl = Controller(Calibration.load("default"), Options())
+        gc.collect()
+        for s in trace:
+            t0 = time.perf_counter()
+            out = ctl.step(s, ref)
+            yield (time.perf_counter() - t0) * 1e6, out
+
+
 def pct(values: list[float]) -> str:
     a = np.asarray(values)
     return f"p50 {np.percentile(a, 50):7.1f}  p99 {np.percentile(a, 99):7.1f}  max {a.max():7.1f}"
@@ -60,17 +74,12 @@ def main() -> None:
     total: list[float] = []
     stages: dict[str, list[float]] = {}
     interior: list[bool] = []
-    for _ in range(args.passes):
-        ctl = Controller(Calibration.load("default"), Options())
-        gc.collect()
-        for s in trace:
-            t0 = time.perf_counter()
-            out = ctl.step(s, ref)
-            total.append((time.perf_counter() - t0) * 1e6)
-            for k, v in out.diagnostics.timing_us.items():
-                stages.setdefault(k, []).append(v)
-            # 0 iterations: the QP's interior optimum, no piqp (ecu.allocation.solver)
-            interior.append(out.diagnostics.solver_iterations == 0)
+    for us, out in replay(trace, ref, args.passes):
+        total.append(us)
+        for k, v in out.diagnostics.timing_us.items():
+            stages.setdefault(k, []).append(v)
+        # 0 iterations: the QP's interior optimum, no piqp (ecu.allocation.solver)
+        interior.append(out.diagnostics.solver_iterations == 0)
     print(f"Controller.step over {len(total)} steps (us):")
     print(f"  {'step (outside)':16s} {pct(total)}")
     for k, v in stages.items():
