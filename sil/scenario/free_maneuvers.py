@@ -8,6 +8,7 @@ curvature (straight, clothoid, arc) rather than a graph y = f(x).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -15,6 +16,13 @@ from ecu.reference import PathReference, YawRateReference
 from sil.scenario.maneuver_model import BODY_WIDTH_M, DEFAULT_SPEED_MPS, Maneuver
 from sil.scenario.paths import FINE_DX_M, PATH_DS_M
 from sil.scenario.speeds import CIRCLE_SPEED_KMH
+
+
+def _free_maneuver(name: str, reference: PathReference | YawRateReference, duration_s: float,
+                   speed_mps: float, **fields: Any) -> Maneuver:
+    """A maneuver without cones or gates: the free-length ones."""
+    return Maneuver(name=name, reference=reference, duration_s=duration_s, speed_mps=speed_mps,
+                    cones=np.zeros((0, 2)), lanes=[], **fields)
 
 
 def build_step_yaw(
@@ -39,13 +47,8 @@ def build_step_yaw(
         yaw_rate_rad_s=np.array([0.0, 0.0, target, target]),
         speed_mps=np.full(4, speed_mps),
     )
-    return Maneuver(
-        name="step-yaw",
-        reference=ref,
-        duration_s=duration_s,
-        speed_mps=speed_mps,
-        cones=np.zeros((0, 2)),
-        lanes=[],
+    return _free_maneuver(
+        "step-yaw", ref, duration_s, speed_mps,
         description=(
             f"step yaw-rate input at {speed_mps * 3.6:.0f} km/h: 0 until "
             f"{step_time_s - ramp_s:.2f} s, linear ramp to {target_yaw_rate_deg_s:g} deg/s "
@@ -96,13 +99,8 @@ def build_circle(
         speed_mps=np.full(idx.size, speed_mps),
     )
     t_settle = (lead_in_m + entry_m) / speed_mps + 3.0
-    return Maneuver(
-        name="circle",
-        reference=ref,
-        duration_s=duration_s,
-        speed_mps=speed_mps,
-        cones=np.zeros((0, 2)),
-        lanes=[],
+    return _free_maneuver(
+        "circle", ref, duration_s, speed_mps,
         description=(
             f"constant radius {radius_m:g} m at {speed_mps * 3.6:.0f} km/h after a {lead_in_m:g} m "
             f"straight and a {entry_m:g} m clothoid; steady lateral acceleration "
