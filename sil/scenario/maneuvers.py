@@ -40,40 +40,14 @@ from sil.scenario.courses import (
     dlc_lanes,
 )
 from sil.scenario.free_maneuvers import build_circle, build_step_yaw
-from sil.scenario.maneuver_model import (
-    BODY_FRONT_M,
-    BODY_REAR_M,
-    BODY_WIDTH_M,
-    DEFAULT_SPEED_MPS,
-    DESIGN_MU,
-    DESIGN_SPEED_MPS,
-    GRAVITY_MPS2,
-    Maneuver,
-)
-from sil.scenario.paths import (
-    PATH_DS_M,
-    GraphFn,
-    quintic_length_for_curvature,
-    quintic_peak_curvature,
-    smoothstep5,
-)
+from sil.scenario.maneuver_model import BODY_WIDTH_M, Maneuver
 
-# The maneuvers' stable import path: the record, the builders and their constants, from
-# the modules that hold them (record and design point, path blocks, cone courses, free-length
-# maneuvers).
+# The maneuvers' stable import path: the record (maneuver_model), the builders and their
+# constants (courses, free_maneuvers); the path blocks are sil.scenario.paths.
 __all__ = [
-    "BODY_FRONT_M",
-    "BODY_REAR_M",
-    "BODY_WIDTH_M",
-    "DEFAULT_SPEED_MPS",
-    "DESIGN_MU",
-    "DESIGN_SPEED_MPS",
     "DLC_PEAK_DEMAND",
-    "GRAVITY_MPS2",
     "NAMES",
-    "PATH_DS_M",
     "SLALOM_PEAK_DEMAND",
-    "GraphFn",
     "Maneuver",
     "build",
     "build_circle",
@@ -83,9 +57,6 @@ __all__ = [
     "build_slalom",
     "build_step_yaw",
     "dlc_lanes",
-    "quintic_length_for_curvature",
-    "quintic_peak_curvature",
-    "smoothstep5",
 ]
 
 
