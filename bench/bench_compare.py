@@ -27,8 +27,7 @@ The real-time figures come with the ECU's side of the sensor-to-command path (it
 newest sensor frame received -> computation starts, the computation, -> last frame sent).
 
 The anchors are timed in ``bench/anchors.py``, the figures in ``bench/figures.py``; this
-script puts them side by side, judges the goals and keeps the record (the anchors' and
-figures' names stay importable from here).
+script puts them side by side, judges the goals and keeps the record.
 """
 
 from __future__ import annotations
@@ -57,19 +56,7 @@ from bench.figures import (  # noqa: E402
     study_s,
 )
 
-__all__ = [
-    "Figure",
-    "commonroad_mb_rtf",
-    "controller_step_us",
-    "lockstep_loop_rtf",
-    "main",
-    "piqp_solve_us",
-    "plant_rtf",
-    "realtime_figures",
-    "ref_loop_s",
-    "startup_figures",
-    "study_s",
-]
+__all__ = ["Figure", "commonroad_mb_rtf", "main"]  # bench_lockstep times the same anchor
 
 RESULTS = ROOT / "bench" / "results.md"
 
