@@ -128,6 +128,35 @@ class Controller:
         self._last_demand: tuple[float, float, float] | None = None
         self._last_cmd = Commands()
 
+    #: the warm-up's demand beyond every constraint set's reach, in units of the car's
+    #: weight times the nominal friction: [sum Fx, sum Fy, sum Mz / 1 m]
+    WARM_UP_DEMAND = (0.3, 3.0, 0.5)
+
+    def warm_up(self, sensors: Sensors, reference: Reference, cycles: int = 5) -> ControllerOutput:
+        """Run every path of a period once before the schedule, then reset.
+
+        ``cycles`` periods on ``sensors``; one allocation of a demand three times what
+        the tires can give (the allocation at its limit: piqp, the check of its result,
+        the constraint polygons, the circle set's cuts and re-solves); ``cycles`` periods
+        on ``sensors`` again, so the allocator ends as after a straight-ahead start.
+        The first calls load compiled kernels: 5-12 ms from numba's cache, 0.1-0.3 s
+        where it has to compile them, which inside the first period at the limit made a
+        command gap beyond the plant's timeout. Returns the last output.
+        """
+        out = None
+        for _ in range(cycles):
+            out = self.step(sensors, reference)
+        cal = self.cal
+        weight_n = cal.mass_kg * 9.81 * cal.mu_nominal
+        self.allocator.solve(weight_n * np.array(self.WARM_UP_DEMAND), self._steer_now,
+                             np.asarray(cal.static_fz_n, dtype=float), cal.mu_nominal,
+                             self._f_prev, self._ci)
+        for _ in range(cycles):
+            out = self.step(sensors, reference)
+        self.reset()
+        assert out is not None
+        return out
+
     def _afv_wheel_speed(self, encoder: np.ndarray, torque: np.ndarray) -> np.ndarray:
         """The wheel speed the AFV's slip window starts from: the encoder (observer time
         constant 0) or the wheel-dynamics observer's estimate, with the wheel's angular

@@ -192,11 +192,9 @@ class EcuCore:
         speed = float(np.asarray(self.reference.speed_mps)[0])
         sensors = Sensors(vx_mps=speed, wheel_speed_rad_s=np.full(4, speed / cal.wheel_radius_m),
                           wheel_load_n=cal.static_fz_n)
-        for _ in range(cycles):
-            out = self.controller.step(sensors, self.reference)
-            dbc.CommandEncoder().encode(out.commands)
+        out = self.controller.warm_up(sensors, self.reference, cycles)
+        dbc.CommandEncoder().encode(out.commands)
         dbc.StatusEncoder().encode(EcuStatus())
-        self.controller.reset()
         # the receive path and the feedback check on throw-away instances: their first
         # calls load compiled kernels from the cache (4-5 ms in the first real cycle)
         receiver = dbc.SensorReceiver(clock=self.clock)
