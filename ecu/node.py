@@ -210,13 +210,14 @@ class EcuCore:
         monitor.check(np.zeros(4), np.zeros(4), 0.0)
         monitor.note_and_check(np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), 0.0)
 
-    def feed(self, msg: can.Message) -> None:
+    def feed(self, msg: can.Message, now: float | None = None) -> None:
         """Hand one received frame to the receive checks (never raises). A frame with one
-        of the ECU's own command IDs goes to the foreign-sender check instead."""
+        of the ECU's own command IDs goes to the foreign-sender check instead. ``now``: the
+        frame's arrival on the core's clock (None: read the clock)."""
         if msg.arbitration_id in self._command_ids:
-            self.feedback.heard(msg, self.clock())
+            self.feedback.heard(msg, self.clock() if now is None else now)
             return
-        self.receiver.feed(msg)
+        self.receiver.feed(msg, now)
 
     def feed_all(self, msgs: list[can.Message]) -> None:
         """``feed`` each frame of a burst in order (one call per burst; tested equal): the

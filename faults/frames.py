@@ -247,9 +247,11 @@ class FaultyBus(can.BusABC):
     """A python-can bus that injects frame faults on receive and/or send of an inner bus.
 
     Delayed frames wait in a queue: received ones are returned by ``recv`` once due (a
-    blocking ``recv`` wakes for them); sent ones go out at the next ``send``/``recv`` call
-    after they are due (or ``flush_pending()``). ``stats`` counts, per fault spec, how
-    often it acted, and ``"error"`` for internal errors (frame passed through unchanged).
+    blocking ``recv`` wakes for them), their receive stamp moved by the delay (a receiver
+    that reckons from stamps sees them arrive late); sent ones go out at the next
+    ``send``/``recv`` call after they are due (or ``flush_pending()``). ``stats`` counts,
+    per fault spec, how often it acted, and ``"error"`` for internal errors (frame passed
+    through unchanged).
     """
 
     def __init__(
@@ -291,13 +293,21 @@ class FaultyBus(can.BusABC):
             self._t0 = now
         return now - self._t0
 
-    def _ingest(self, chain: FaultChain, q: list, msg: can.Message, now: float) -> None:
+    def _ingest(self, chain: FaultChain, q: list, msg: can.Message, now: float,
+                restamp: bool = False) -> None:
+        """Queue the deliveries of ``msg`` at ``now`` plus their delays. With ``restamp``
+        (received frames) each delivery's timestamp is the inner bus's receive stamp of
+        ``msg`` plus its delay: a delayed frame arrived that much later on the wire, and a
+        replayed or duplicated one arrived with the frame that carried it."""
         try:
             deliveries = chain.apply(msg, self._t_rel(now))
         except Exception:  # fault logic must never break the caller: pass the frame through
             self.errors += 1
             deliveries = [(0.0, msg)]
+        stamp = msg.timestamp
         for delay, m in deliveries:
+            if restamp:
+                m.timestamp = stamp + delay
             heapq.heappush(q, (now + delay, next(self._seq), m))
 
     def _due(self, q: list, now: float) -> can.Message | None:
@@ -331,7 +341,7 @@ class FaultyBus(can.BusABC):
                 left = until_due if left is None else min(left, until_due)
             raw = self._bus.recv(timeout=left)
             if raw is not None:
-                self._ingest(self._rx, self._rx_q, raw, self._clock())
+                self._ingest(self._rx, self._rx_q, raw, self._clock(), restamp=True)
                 continue
             now = self._clock()
             if timeout is not None and now >= start + timeout:

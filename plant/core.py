@@ -193,14 +193,18 @@ class PlantCore:
         if self.truth_table is not None:
             self.plant.truth_into(np.empty(self.truth_table.width))  # type: ignore[attr-defined]
 
-    def integrate_to(self, t_sim_s: float) -> None:
-        """Advance the car to the first internal step boundary at or after ``t_sim_s``."""
+    def integrate_to(self, t_sim_s: float, t_clock_s: float | None = None) -> None:
+        """Advance the car to the first internal step boundary at or after ``t_sim_s``.
+
+        The command timeout is judged at ``t_clock_s``, the instant ``t_sim_s`` on the
+        intake's clock (None: the clock's time now, as the lockstep engine has it set).
+        """
         plant = self.plant
         n = math.ceil((t_sim_s - plant.t) / plant.dt - _STEP_TOL)
         if n <= 0:
             return
         intake = self.intake
-        torque, steer = intake.demands(self._actual_steer, n * plant.dt)
+        torque, steer = intake.demands(self._actual_steer, n * plant.dt, t_clock_s)
         if intake.demand_version != self._commanded_version:
             # the car holds the demands it was last commanded: re-commanding the same
             # ones changes nothing (the core is the car's only commander)
@@ -208,11 +212,13 @@ class PlantCore:
             self._commanded_version = intake.demand_version
         plant.advance(n * plant.dt)
 
-    def receive(self, msg: can.Message, t_sim_s: float) -> None:
-        """A command frame arriving at ``t_sim_s``: the car runs up to then, then the intake
-        judges the frame (it acts from the next internal step on)."""
-        self.integrate_to(t_sim_s)
-        self.intake.feed(msg)
+    def receive(self, msg: can.Message, t_sim_s: float, t_clock_s: float | None = None) -> None:
+        """A command frame that arrived at ``t_sim_s`` (``t_clock_s`` on the intake's clock;
+        None: the clock's time now): the car runs up to then, the command timeout judged
+        at the arrival, then the intake judges the frame at its arrival (it acts from the
+        next internal step on)."""
+        self.integrate_to(t_sim_s, t_clock_s)
+        self.intake.feed(msg, t_clock_s)
 
     def receive_all(self, msgs: list[can.Message], t_sim_s: float) -> None:
         """``receive`` each frame of a burst arriving together at ``t_sim_s``: the car

@@ -58,8 +58,11 @@ class CommandIntake:
         # counts, equal demands
         self.demand_version = 0
 
-    def feed(self, msg: can.Message) -> bool:
+    def feed(self, msg: can.Message, now: float | None = None) -> bool:
         """Check one frame; returns True when it changed the actuator demands.
+
+        ``now``: the frame's arrival on the intake's clock (None: read the clock), the
+        time its freshness, rate allowance and the command timeout are reckoned from.
 
         The frame is judged completely before anything moves: the receive checks first
         (a corrupted frame is an E2E reject, not a limit violation), then the raw-unit
@@ -77,7 +80,7 @@ class CommandIntake:
         signals = self._signals.get(fid)
         if signals is None:
             return False
-        now = self.clock()
+        now = self.clock() if now is None else now
         raw = self.receiver.accept_within_limits(msg, now, self._last_raw.get(fid),
                                                  self._last_t.get(fid, now))
         if raw is None:
@@ -131,14 +134,18 @@ class CommandIntake:
         return None
 
     def demands(
-        self, actual_steer_rad: Callable[[], np.ndarray], dt_s: float
+        self, actual_steer_rad: Callable[[], np.ndarray], dt_s: float,
+        now: float | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The demands to apply now, with the timeout fail-safe.
+        """The demands for the next ``dt_s`` of the car, with the timeout fail-safe.
 
-        ``actual_steer_rad`` is called only when the fail-safe starts, to hold the
-        steering where it is at that instant.
+        The timeout is judged at ``now`` (the instant the car is integrated to, on the
+        intake's clock; None: read the clock) against the arrival of the last valid
+        frame: timed out when ``now - last_valid_s > timeout_s`` (a gap of exactly the
+        timeout is not). ``actual_steer_rad`` is called only when the fail-safe starts, to
+        hold the steering where it is at that instant.
         """
-        now = self.clock()
+        now = self.clock() if now is None else now
         timed_out = self.last_valid_s is not None and now - self.last_valid_s > self.timeout_s
         if timed_out:
             if not self.failsafe:

@@ -3,11 +3,18 @@
 Sim time is wall (monotonic) time since start. A :class:`plant.core.PlantCore` does the
 work (integrate to each command frame's arrival and to each 10 ms publication instant,
 encode the sensor frames there); this loop owns the clock, the bus and the row file.
+
+A real actuator unit takes its frames by interrupt; this process may be held up (the
+machine deschedules it) while frames queue in its socket. So a frame's arrival is the
+bus's receive stamp, not the moment the process read it (:class:`ArrivalStamps`), and
+before each publication every frame already queued is taken, each at its arrival: the
+car and the command timeout then run as if the process had never been held up.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -24,6 +31,57 @@ def _jsonable(value: object) -> object:
     return tolist() if tolist is not None else value
 
 
+STAMP_PLAUSIBLE_S = 1.0
+"""How far outside the window it could have arrived in a receive stamp may lie and still be
+taken as the arrival (clamped into the window); further out it is not a stamp of this
+machine's clock (a bus without stamps gives 0.0) and the receive time is used instead."""
+
+
+class ArrivalStamps:
+    """The arrival of each received frame on the process clock, from the bus's receive stamp.
+
+    python-can's ``socketcan`` and ``udp_multicast`` buses stamp a frame with the kernel's
+    receive time (``SO_TIMESTAMPNS``: CLOCK_REALTIME, Unix time as ``time.time()``), taken
+    when the frame reached the socket, however late the process reads it; ``virtual``
+    stamps it with the sender's ``time.time()`` (no transit time). ``stamp_clock`` is the
+    clock of the stamps: a stamp moves to ``clock`` by the two clocks' offset read at the
+    receive. A frame cannot have arrived after it was read, nor before the previous frame
+    (a socket queue is first in, first out) or the last time the queue was seen empty, so
+    the arrival is clamped into that window. A stamp more than ``STAMP_PLAUSIBLE_S``
+    outside it, or ``stamp_clock=None`` (a bus with no usable stamps), gives the receive
+    time instead: counted in ``fallbacks``.
+    """
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic,
+                 stamp_clock: Callable[[], float] | None = time.time) -> None:
+        self.clock = clock
+        self.stamp_clock = stamp_clock
+        self.fallbacks = 0
+        self._floor = clock()  # frames read from here on arrived no earlier than this
+
+    def empty(self, t: float) -> None:
+        """The receive queue was seen empty at ``t`` (a receive begun then found nothing)."""
+        self._floor = max(self._floor, t)
+
+    def arrival(self, msg: can.Message) -> float:
+        """The arrival of ``msg``, just read, on ``clock``."""
+        t_read = self.clock()
+        stamp_clock = self.stamp_clock
+        floor = self._floor
+        if stamp_clock is None:
+            t = t_read
+        else:
+            t = msg.timestamp - (stamp_clock() - t_read)
+            if (math.isfinite(t) and floor - STAMP_PLAUSIBLE_S <= t
+                    <= t_read + STAMP_PLAUSIBLE_S):
+                t = min(max(t, floor), t_read)
+            else:
+                self.fallbacks += 1
+                t = t_read
+        self._floor = max(floor, t)
+        return t
+
+
 class PlantNode:
     """Runs a :class:`plant.Plant` (or an FMU behind its seam) in real time against a bus."""
 
@@ -35,10 +93,14 @@ class PlantNode:
         command_timeout_s: float = 0.05,
         clock: Callable[[], float] = time.monotonic,
         rows_path: Path | None = None,
+        stamp_clock: Callable[[], float] | None = time.time,
     ) -> None:
         self.bus = bus
         self.period_s = period_s
         self.clock = clock
+        # the clock of the bus's receive stamps (None: the bus has no usable ones)
+        self.arrivals = ArrivalStamps(clock, stamp_clock)
+        self._held: tuple[float, can.Message] | None = None  # read early: arrived later
         # Rows are streamed (written each 0.5 s, after the publication's frames are sent) so
         # a killed process still leaves its record: a row stream of the truth rows
         # (``dbc.rowstream``), or for a plant without a flat truth row (an FMU) JSON lines
@@ -75,6 +137,39 @@ class PlantNode:
         if self._truth is not None:
             self._truth.flush_due()
 
+    def _take_commands_until(self, t_pub: float) -> None:
+        """Take every command frame that arrived by ``t_pub``, each at its arrival.
+
+        Waits for frames until ``t_pub``, then reads what is still queued (a process
+        held up past ``t_pub`` finds its frames there). The first frame read that
+        arrived after ``t_pub`` ends it: a command frame is kept for the next
+        publication (it must not act before it arrived), any other is dropped.
+        """
+        if self._held is not None:
+            if self._held[0] > t_pub:
+                return
+            t_arrival, msg = self._held
+            self._held = None
+            self.core.receive(msg, t_arrival - self._t0, t_arrival)
+        bus, arrivals, commands = self.bus, self.arrivals, dbc.COMMAND_FRAME_IDS
+        while True:
+            t_call = self.clock()
+            remaining = t_pub - t_call
+            msg = bus.recv(timeout=max(remaining, 0.0))
+            if msg is None:
+                arrivals.empty(t_call)
+                if remaining <= 0.0:
+                    return
+                continue
+            # a frame queued before the run began counts from its start, as before
+            t_arrival = max(arrivals.arrival(msg), self._t0)
+            if t_arrival > t_pub:
+                if msg.arbitration_id in commands:
+                    self._held = (t_arrival, msg)
+                return
+            if msg.arbitration_id in commands:
+                self.core.receive(msg, t_arrival - self._t0, t_arrival)
+
     def run(self, duration_s: float | None = None) -> None:
         """Publish every period until ``duration_s`` of sim time or stop()."""
         self.core.warm_up()
@@ -84,14 +179,8 @@ class PlantNode:
             t_pub = self._t0 + k * self.period_s
             if duration_s is not None and t_pub - self._t0 > duration_s + 1e-9:
                 break
-            while True:
-                remaining = t_pub - self.clock()
-                if remaining <= 0.0:
-                    break
-                msg = self.bus.recv(timeout=remaining)
-                if msg is not None and msg.arbitration_id in dbc.COMMAND_FRAME_IDS:
-                    self.core.receive(msg, self.clock() - self._t0)
-            self.core.integrate_to(k * self.period_s)
+            self._take_commands_until(t_pub)
+            self.core.integrate_to(k * self.period_s, t_pub)
             if self.clock() - t_pub > 0.5 * self.period_s:
                 self.late_publications += 1
             self._publish(t_pub)
@@ -99,7 +188,8 @@ class PlantNode:
 
     def summary(self) -> dict:
         return self.core.summary() | {"frames_sent": self.frames_sent,
-                                      "late_publications": self.late_publications}
+                                      "late_publications": self.late_publications,
+                                      "arrival_stamp_fallbacks": self.arrivals.fallbacks}
 
     def close(self, stats_path: Path | None, extra: dict | None = None) -> None:
         if self._truth is not None:

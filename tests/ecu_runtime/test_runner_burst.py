@@ -69,7 +69,7 @@ class StubCore:
         self.fed_at: list[tuple[float, int]] = []
         self.monitor = SimpleNamespace(min_interval_s=0.005)
 
-    def feed(self, msg: can.Message) -> None:
+    def feed(self, msg: can.Message, now: float | None = None) -> None:
         self.fed.append(msg.arbitration_id)
         if self.clock is not None:
             self.fed_at.append((self.clock.t, msg.arbitration_id))

@@ -76,7 +76,7 @@ class LitteringCore:
     class Node:
         pass
 
-    def feed(self, msg: can.Message) -> None:
+    def feed(self, msg: can.Message, now: float | None = None) -> None:
         pass
 
     def cycle(self, now: float, overrun_last_cycle: bool) -> SimpleNamespace:
