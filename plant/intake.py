@@ -11,7 +11,9 @@ demand) and changes nothing else: neither the alive-counter reference nor the ra
 reference moves, so a spoofed frame cannot make the real sender's next frame look out
 of sequence. When no valid command
 has arrived for ``timeout_s``, the actuators fail safe: the torque demand ramps to
-zero at the rate limit, and the steering holds its current angle.
+zero at the rate limit, and the steering holds its current angle. Times are frames'
+arrivals and the instants the car is integrated to, as the caller gives them (the
+real-time plant: the bus's receive stamps, docs/plant.md), else the clock's.
 """
 
 from __future__ import annotations
