@@ -148,9 +148,9 @@ class PlantNode:
         if self._held is not None:
             if self._held[0] > t_pub:
                 return
-            t_arrival, msg = self._held
+            t_held, held = self._held
             self._held = None
-            self.core.receive(msg, t_arrival - self._t0, t_arrival)
+            self.core.receive(held, t_held - self._t0, t_held)
         bus, arrivals, commands = self.bus, self.arrivals, dbc.COMMAND_FRAME_IDS
         while True:
             t_call = self.clock()
