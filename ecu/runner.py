@@ -6,8 +6,9 @@ cycle sends no commands (its status frame still goes out, flagged by the overrun
 count), and the next release is the next future slot.
 
 Each frame is judged (freshness, counter resync, sensor timeout) at its arrival, the
-bus's receive stamp (:class:`ArrivalStamps`), not when this process read it: an ECU
-held up while its sensor frames queued takes them as they arrived.
+bus's receive stamp (:class:`dbc.bus.ArrivalStamps`, the rule the plant uses too), not
+when this process read it: an ECU held up while its sensor frames queued takes them as
+they arrived.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import can
 import numpy as np
 
 import dbc
+from dbc.bus import ArrivalStamps
 from dbc.codec import sensor_specs
 from ecu.cycle_record import CycleStream
 from ecu.node import EcuCore
@@ -82,54 +84,6 @@ class SensorBurst:
             self._last_rx[frame_id] = now
             self._waiting.discard(frame_id)
         return self._known and not self._waiting
-
-
-STAMP_PLAUSIBLE_S = 1.0
-"""How far outside the window it could have arrived in a receive stamp may lie and still be
-taken as the arrival (clamped into the window); further out it is not a stamp of this
-machine's clock (a bus without stamps gives 0.0) and the receive time is used instead."""
-
-
-class ArrivalStamps:
-    """The arrival of each received frame on the process clock, from the bus's receive stamp.
-
-    python-can's ``socketcan`` and ``udp_multicast`` buses stamp a frame with the kernel's
-    receive time (``SO_TIMESTAMPNS``: CLOCK_REALTIME, Unix time as ``time.time()``), taken
-    when the frame reached the socket, however late the process reads it; ``virtual``
-    stamps it with the sender's ``time.time()``. ``stamp_clock`` is the clock of the
-    stamps: a stamp moves to ``clock`` by the two clocks' offset read at the receive. A
-    frame cannot have arrived after it was read, nor before the previous frame (a socket
-    queue is first in, first out), so the arrival is clamped into that window. A stamp
-    more than ``STAMP_PLAUSIBLE_S`` outside it, or ``stamp_clock=None`` (a bus with no
-    usable stamps), gives the receive time instead: counted in ``fallbacks``. (The same
-    rule as the plant's ``plant.node.ArrivalStamps``; the two processes share no code
-    outside ``dbc`` and ``faults``.)
-    """
-
-    def __init__(self, clock: Callable[[], float] = time.monotonic,
-                 stamp_clock: Callable[[], float] | None = time.time) -> None:
-        self.clock = clock
-        self.stamp_clock = stamp_clock
-        self.fallbacks = 0
-        self._floor = clock()  # frames read from here on arrived no earlier than this
-
-    def arrival(self, msg: can.Message) -> float:
-        """The arrival of ``msg``, just read, on ``clock``."""
-        t_read = self.clock()
-        stamp_clock = self.stamp_clock
-        floor = self._floor
-        if stamp_clock is None:
-            t = t_read
-        else:
-            t = msg.timestamp - (stamp_clock() - t_read)
-            if (math.isfinite(t) and floor - STAMP_PLAUSIBLE_S <= t
-                    <= t_read + STAMP_PLAUSIBLE_S):
-                t = min(max(t, floor), t_read)
-            else:
-                self.fallbacks += 1
-                t = t_read
-        self._floor = max(floor, t)
-        return t
 
 
 DelayHook = Callable[[int, float], float]

@@ -6,7 +6,7 @@ encode the sensor frames there); this loop owns the clock, the bus and the row f
 
 A real actuator unit takes its frames by interrupt; this process may be held up (the
 machine deschedules it) while frames queue in its socket. So a frame's arrival is the
-bus's receive stamp, not the moment the process read it (:class:`ArrivalStamps`), and
+bus's receive stamp, not the moment the process read it (:class:`dbc.bus.ArrivalStamps`), and
 before each publication every frame already queued is taken, each at its arrival: the
 car and the command timeout then run as if the process had never been held up.
 """
@@ -14,7 +14,6 @@ car and the command timeout then run as if the process had never been held up.
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -22,6 +21,7 @@ from pathlib import Path
 import can
 
 import dbc
+from dbc.bus import ArrivalStamps
 from dbc.rowstream import RowStreamWriter
 from plant.core import PlantCore, PlantModel, truth_row_layout, truth_table_for
 
@@ -29,57 +29,6 @@ from plant.core import PlantCore, PlantModel, truth_row_layout, truth_table_for
 def _jsonable(value: object) -> object:
     tolist = getattr(value, "tolist", None)
     return tolist() if tolist is not None else value
-
-
-STAMP_PLAUSIBLE_S = 1.0
-"""How far outside the window it could have arrived in a receive stamp may lie and still be
-taken as the arrival (clamped into the window); further out it is not a stamp of this
-machine's clock (a bus without stamps gives 0.0) and the receive time is used instead."""
-
-
-class ArrivalStamps:
-    """The arrival of each received frame on the process clock, from the bus's receive stamp.
-
-    python-can's ``socketcan`` and ``udp_multicast`` buses stamp a frame with the kernel's
-    receive time (``SO_TIMESTAMPNS``: CLOCK_REALTIME, Unix time as ``time.time()``), taken
-    when the frame reached the socket, however late the process reads it; ``virtual``
-    stamps it with the sender's ``time.time()`` (no transit time). ``stamp_clock`` is the
-    clock of the stamps: a stamp moves to ``clock`` by the two clocks' offset read at the
-    receive. A frame cannot have arrived after it was read, nor before the previous frame
-    (a socket queue is first in, first out) or the last time the queue was seen empty, so
-    the arrival is clamped into that window. A stamp more than ``STAMP_PLAUSIBLE_S``
-    outside it, or ``stamp_clock=None`` (a bus with no usable stamps), gives the receive
-    time instead: counted in ``fallbacks``.
-    """
-
-    def __init__(self, clock: Callable[[], float] = time.monotonic,
-                 stamp_clock: Callable[[], float] | None = time.time) -> None:
-        self.clock = clock
-        self.stamp_clock = stamp_clock
-        self.fallbacks = 0
-        self._floor = clock()  # frames read from here on arrived no earlier than this
-
-    def empty(self, t: float) -> None:
-        """The receive queue was seen empty at ``t`` (a receive begun then found nothing)."""
-        self._floor = max(self._floor, t)
-
-    def arrival(self, msg: can.Message) -> float:
-        """The arrival of ``msg``, just read, on ``clock``."""
-        t_read = self.clock()
-        stamp_clock = self.stamp_clock
-        floor = self._floor
-        if stamp_clock is None:
-            t = t_read
-        else:
-            t = msg.timestamp - (stamp_clock() - t_read)
-            if (math.isfinite(t) and floor - STAMP_PLAUSIBLE_S <= t
-                    <= t_read + STAMP_PLAUSIBLE_S):
-                t = min(max(t, floor), t_read)
-            else:
-                self.fallbacks += 1
-                t = t_read
-        self._floor = max(floor, t)
-        return t
 
 
 class PlantNode:

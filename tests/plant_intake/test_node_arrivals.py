@@ -23,10 +23,11 @@ import pytest
 
 import dbc
 from dbc import limits
+from dbc.bus import ArrivalStamps
 from dbc.types import Commands
 from plant import Plant, VehicleParams
 from plant.core import RowTable, truth_row_layout
-from plant.node import ArrivalStamps, PlantNode
+from plant.node import PlantNode
 
 PARAMS = VehicleParams.load("default")
 PERIOD_S = 0.010
@@ -306,20 +307,14 @@ def stamped(t: float) -> can.Message:
     return can.Message(arbitration_id=0x100, timestamp=t)
 
 
-def arrival_stamps(clock: FakeClock, stamp_clock):
-    from ecu.runner import ArrivalStamps as EcuArrivalStamps
-
-    return [ArrivalStamps(clock, stamp_clock), EcuArrivalStamps(clock, stamp_clock)]
-
-
-@pytest.mark.parametrize("side", [0, 1], ids=["plant", "ecu"])
-def test_arrival_is_clamped_into_the_window_it_could_have_arrived_in(side: int) -> None:
-    """Plant and ECU apply one rule: a stamp moved by the clocks' offset; never after the
-    read, never before the previous frame; a stamp a second or more outside that window
-    (none, another clock) or not finite gives the receive time, counted."""
+def test_arrival_is_clamped_into_the_window_it_could_have_arrived_in() -> None:
+    """Plant and ECU apply one rule (``dbc.bus.ArrivalStamps``): a stamp moved by the
+    clocks' offset; never after the read, never before the previous frame; a stamp a
+    second or more outside that window (none, another clock) or not finite gives the
+    receive time, counted."""
     clock = FakeClock(10.0)
     off = 1000.0
-    arr = arrival_stamps(clock, StampClock(clock, off))[side]
+    arr = ArrivalStamps(clock, StampClock(clock, off))
     clock.t = 10.5
     assert arr.arrival(stamped(10.2 + off)) == pytest.approx(10.2, abs=1e-9)
     assert arr.arrival(stamped(10.1 + off)) == pytest.approx(10.2, abs=1e-9)  # FIFO
@@ -330,7 +325,7 @@ def test_arrival_is_clamped_into_the_window_it_could_have_arrived_in(side: int) 
         assert arr.arrival(stamped(bad)) == clock.t
     assert arr.fallbacks == 5
     clock.t = 20.0
-    arr_none = arrival_stamps(clock, None)[side]
+    arr_none = ArrivalStamps(clock, None)
     assert arr_none.arrival(stamped(19.0 + off)) == 20.0
 
 
