@@ -192,11 +192,9 @@ class EcuCore:
         speed = float(np.asarray(self.reference.speed_mps)[0])
         sensors = Sensors(vx_mps=speed, wheel_speed_rad_s=np.full(4, speed / cal.wheel_radius_m),
                           wheel_load_n=cal.static_fz_n)
-        for _ in range(cycles):
-            out = self.controller.step(sensors, self.reference)
-            dbc.CommandEncoder().encode(out.commands)
+        out = self.controller.warm_up(sensors, self.reference, cycles)
+        dbc.CommandEncoder().encode(out.commands)
         dbc.StatusEncoder().encode(EcuStatus())
-        self.controller.reset()
         # the receive path and the feedback check on throw-away instances: their first
         # calls load compiled kernels from the cache (4-5 ms in the first real cycle)
         receiver = dbc.SensorReceiver(clock=self.clock)
@@ -210,13 +208,14 @@ class EcuCore:
         monitor.check(np.zeros(4), np.zeros(4), 0.0)
         monitor.note_and_check(np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), 0.0)
 
-    def feed(self, msg: can.Message) -> None:
+    def feed(self, msg: can.Message, now: float | None = None) -> None:
         """Hand one received frame to the receive checks (never raises). A frame with one
-        of the ECU's own command IDs goes to the foreign-sender check instead."""
+        of the ECU's own command IDs goes to the foreign-sender check instead. ``now``: the
+        frame's arrival on the core's clock (None: read the clock)."""
         if msg.arbitration_id in self._command_ids:
-            self.feedback.heard(msg, self.clock())
+            self.feedback.heard(msg, self.clock() if now is None else now)
             return
-        self.receiver.feed(msg)
+        self.receiver.feed(msg, now)
 
     def feed_all(self, msgs: list[can.Message]) -> None:
         """``feed`` each frame of a burst in order (one call per burst; tested equal): the

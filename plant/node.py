@@ -3,6 +3,12 @@
 Sim time is wall (monotonic) time since start. A :class:`plant.core.PlantCore` does the
 work (integrate to each command frame's arrival and to each 10 ms publication instant,
 encode the sensor frames there); this loop owns the clock, the bus and the row file.
+
+A real actuator unit takes its frames by interrupt; this process may be held up (the
+machine deschedules it) while frames queue in its socket. So a frame's arrival is the
+bus's receive stamp, not the moment the process read it (:class:`dbc.bus.ArrivalStamps`), and
+before each publication every frame already queued is taken, each at its arrival: the
+car and the command timeout then run as if the process had never been held up.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from pathlib import Path
 import can
 
 import dbc
+from dbc.bus import ArrivalStamps
 from dbc.rowstream import RowStreamWriter
 from plant.core import PlantCore, PlantModel, truth_row_layout, truth_table_for
 
@@ -35,10 +42,14 @@ class PlantNode:
         command_timeout_s: float = 0.05,
         clock: Callable[[], float] = time.monotonic,
         rows_path: Path | None = None,
+        stamp_clock: Callable[[], float] | None = time.time,
     ) -> None:
         self.bus = bus
         self.period_s = period_s
         self.clock = clock
+        # the clock of the bus's receive stamps (None: the bus has no usable ones)
+        self.arrivals = ArrivalStamps(clock, stamp_clock)
+        self._held: tuple[float, can.Message] | None = None  # read early: arrived later
         # Rows are streamed (written each 0.5 s, after the publication's frames are sent) so
         # a killed process still leaves its record: a row stream of the truth rows
         # (``dbc.rowstream``), or for a plant without a flat truth row (an FMU) JSON lines
@@ -75,6 +86,39 @@ class PlantNode:
         if self._truth is not None:
             self._truth.flush_due()
 
+    def _take_commands_until(self, t_pub: float) -> None:
+        """Take every command frame that arrived by ``t_pub``, each at its arrival.
+
+        Waits for frames until ``t_pub``, then reads what is still queued (a process
+        held up past ``t_pub`` finds its frames there). The first frame read that
+        arrived after ``t_pub`` ends it: a command frame is kept for the next
+        publication (it must not act before it arrived), any other is dropped.
+        """
+        if self._held is not None:
+            if self._held[0] > t_pub:
+                return
+            t_held, held = self._held
+            self._held = None
+            self.core.receive(held, t_held - self._t0, t_held)
+        bus, arrivals, commands = self.bus, self.arrivals, dbc.COMMAND_FRAME_IDS
+        while True:
+            t_call = self.clock()
+            remaining = t_pub - t_call
+            msg = bus.recv(timeout=max(remaining, 0.0))
+            if msg is None:
+                arrivals.empty(t_call)
+                if remaining <= 0.0:
+                    return
+                continue
+            # a frame queued before the run began counts from its start, as before
+            t_arrival = max(arrivals.arrival(msg), self._t0)
+            if t_arrival > t_pub:
+                if msg.arbitration_id in commands:
+                    self._held = (t_arrival, msg)
+                return
+            if msg.arbitration_id in commands:
+                self.core.receive(msg, t_arrival - self._t0, t_arrival)
+
     def run(self, duration_s: float | None = None) -> None:
         """Publish every period until ``duration_s`` of sim time or stop()."""
         self.core.warm_up()
@@ -84,14 +128,8 @@ class PlantNode:
             t_pub = self._t0 + k * self.period_s
             if duration_s is not None and t_pub - self._t0 > duration_s + 1e-9:
                 break
-            while True:
-                remaining = t_pub - self.clock()
-                if remaining <= 0.0:
-                    break
-                msg = self.bus.recv(timeout=remaining)
-                if msg is not None and msg.arbitration_id in dbc.COMMAND_FRAME_IDS:
-                    self.core.receive(msg, self.clock() - self._t0)
-            self.core.integrate_to(k * self.period_s)
+            self._take_commands_until(t_pub)
+            self.core.integrate_to(k * self.period_s, t_pub)
             if self.clock() - t_pub > 0.5 * self.period_s:
                 self.late_publications += 1
             self._publish(t_pub)
@@ -99,7 +137,8 @@ class PlantNode:
 
     def summary(self) -> dict:
         return self.core.summary() | {"frames_sent": self.frames_sent,
-                                      "late_publications": self.late_publications}
+                                      "late_publications": self.late_publications,
+                                      "arrival_stamp_fallbacks": self.arrivals.fallbacks}
 
     def close(self, stats_path: Path | None, extra: dict | None = None) -> None:
         if self._truth is not None:
