@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -31,6 +32,18 @@ from ecu.runner import EcuRunner, install_signal_handlers
 RT_PRIORITY = Range(0, 99)
 CPU = Range(0, 4095)
 OVERRUNS = Range(1, 1000)
+
+
+def _check_output(path: Path) -> None:
+    """An output file must be writable where it is asked for, checked before the run so a
+    bad path is bad input (exit 2), not a traceback at the end of the run."""
+    if not path.parent.is_dir():
+        raise InputError(f"{path}: no such folder {path.parent}")
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, expected a file name")
+    if not os.access(path.parent, os.W_OK | os.X_OK) or (path.exists()
+                                                         and not os.access(path, os.W_OK)):
+        raise InputError(f"{path}: cannot write")
 
 
 def build_parser() -> OneLineParser:
@@ -75,8 +88,8 @@ def _setup(
     """Everything that reads user input, before the ready line: a bad input raises
     InputError (or ValueError/OSError from a loader)."""
     for path in (args.stats_out, args.rows_out):
-        if path is not None and not path.parent.is_dir():
-            raise InputError(f"{path}: no such folder {path.parent}")
+        if path is not None:
+            _check_output(path)
     try:
         plan = faults.FaultPlan.parse(args.fault, seed=args.fault_seed)
     except ValueError as exc:

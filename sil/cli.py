@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import atexit
+import inspect
 import json
 import math
 import os
@@ -13,9 +14,9 @@ import threading
 from pathlib import Path
 from typing import NoReturn
 
+from dbc.__main__ import BITRATE
 from dbc.validate import (
     BUDGET_MS,
-    DURATION_S,
     MU,
     SPEED_KMH,
     InputError,
@@ -25,7 +26,7 @@ from dbc.validate import (
     seed,
 )
 from sil.rig import outcome
-from sil.rig.config import RunConfig
+from sil.rig.config import RUN_DURATION_S, RunConfig
 from sil.scenario.speeds import default_speed_kmh
 
 
@@ -80,8 +81,8 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
                    "one that holds an earlier run is refused unless --force")
     p.add_argument("--force", action="store_true",
                    help="replace the records of an earlier run in --out")
-    p.add_argument("--duration", type=ranged(DURATION_S), default=None, metavar="S",
-                   help=f"simulated time for circle and step-yaw, in {DURATION_S} "
+    p.add_argument("--duration", type=ranged(RUN_DURATION_S), default=None, metavar="S",
+                   help=f"simulated time for circle and step-yaw, in {RUN_DURATION_S} "
                         "(default 20 and 5)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true")
@@ -95,6 +96,8 @@ def _check_fmu(args: argparse.Namespace) -> None:
         return
     from plant.fmu.mapping import MapError, load
 
+    if Path(args.plant_fmu).is_dir():
+        _usage_error(f"--plant-fmu {args.plant_fmu}: is a folder, expected an .fmu file")
     if not Path(args.plant_fmu).is_file():
         _usage_error(f"--plant-fmu: no such file: {args.plant_fmu}")
     try:
@@ -132,7 +135,19 @@ def run_config_from_args(args: argparse.Namespace) -> RunConfig:
     from sil.rig.run import build_maneuver
 
     VehicleParams.load(args.vehicle)  # PresetError, SensorConfigError: one line, file and key
-    build_maneuver(cfg)  # raises ValueError for a duration the maneuver cannot take
+    if args.maneuver == "step-yaw" and args.duration is not None:
+        from sil.scenario.free_maneuvers import build_step_yaw
+
+        step_s = inspect.signature(build_step_yaw).parameters["step_time_s"].default
+        if args.duration <= step_s:
+            raise ValueError(f"--duration {args.duration:g}: step-yaw steps at {step_s:g} s; "
+                             "give a longer duration")
+    try:
+        build_maneuver(cfg)
+    except ValueError as exc:  # a duration the maneuver cannot take
+        if args.duration is None:
+            raise
+        raise ValueError(f"--duration {args.duration:g}: {exc}") from None
     return cfg
 
 
@@ -230,7 +245,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     _add_run_parser(sub)
     p = sub.add_parser("busload", help="worst-case bus load of the DBC", error_prog="sil")
-    p.add_argument("--bitrate", type=int, default=500_000)
+    p.add_argument("--bitrate", type=ranged(BITRATE, integer=True), default=500_000,
+                   help=f"in {BITRATE} (default 500000)")
     if command in ("run", "busload"):
         return parser
     from sil.study.runner import add_study_parser

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+from dbc.validate import Range
 from sil.scenario.speeds import default_speed_kmh
+
+RUN_DURATION_S = Range(0.0, 3600.0, lo_open=True, unit="s")
+"""A free-length run's simulated time: up to an hour's soak. The course is built on a 1 cm
+grid before the run starts (an hour's circle at 200 km/h: 2e6 path points, about 1.3 GB
+while it is built), so a longer one would exhaust the memory instead of running."""
 
 
 @dataclass(frozen=True)

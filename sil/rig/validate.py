@@ -18,7 +18,7 @@ import faults
 from dbc.validate import BUDGET_MS, MU, SPEED_KMH, InputError
 from ecu.calibration import Calibration
 from plant import VehicleParams
-from sil.rig.config import RunConfig
+from sil.rig.config import RUN_DURATION_S, RunConfig
 from sil.scenario import cache as maneuver_cache
 from sil.scenario import maneuvers
 from sil.scenario.maneuvers import Maneuver
@@ -31,7 +31,7 @@ RECORD_FILES = (
     "plant_stats.json", "ecu_rows.jsonl", "plant_rows.jsonl", "ecu_rows.npy",
     "ecu_rows.events.jsonl", "plant_rows.npy", "realtime_raw.json",
     "commands.json", "ecu.log", "plant.log", "ecu.stderr", "plant.stderr", "path.png",
-    "yaw_rate.png", "friction_plane.png",
+    "yaw_rate.png", "friction_plane.png", "commands.png", "launcher_error.txt",
 )
 """What a run writes into its out folder (a later run must never read an earlier one's)."""
 
@@ -49,6 +49,8 @@ def check_config(cfg: RunConfig) -> Maneuver:
         raise InputError(f"--sensors: expected realistic or ideal, got {cfg.sensors!r}")
     if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or cfg.seed < 0:
         raise InputError(f"--seed: expected an integer >= 0, got {cfg.seed!r}")
+    if cfg.duration_s is not None:
+        RUN_DURATION_S.check(cfg.duration_s, "--duration")
     if cfg.mode not in ("realtime", "lockstep"):
         raise InputError(f"--mode: expected realtime or lockstep, got {cfg.mode!r}")
     try:
