@@ -174,3 +174,11 @@ SEED = Range(0.0, 2.0**63 - 1)  # numpy's generators take any integer >= 0
 
 #: argparse type of a sensor-noise seed (an integer >= 0)
 seed = ranged(SEED, integer=True)
+
+
+def path_arg(text: str) -> Path:
+    """An argparse ``type`` for a file or folder path: an empty one is refused (``Path("")``
+    is the current folder, so ``--out ""`` would write a run's files beside the user's)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a path, got an empty string")
+    return Path(text)

@@ -22,12 +22,19 @@ from dbc.validate import (
     InputError,
     OneLineParser,
     fail,
+    path_arg,
     ranged,
     seed,
 )
 from sil.rig import outcome
 from sil.rig.config import RUN_DURATION_S, RunConfig
 from sil.scenario.speeds import default_speed_kmh
+
+
+def _path_text(text: str) -> str:
+    """A path flag kept as text (RunConfig holds strings): empty is refused."""
+    path_arg(text)
+    return text
 
 
 def _add_run_parser(sub: argparse._SubParsersAction) -> None:
@@ -56,10 +63,10 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
                    help="realistic: the vehicle preset's sensor parts (noise, bias, drift, "
                         "encoder quantisation); ideal: the plant's true values")
     p.add_argument("--seed", type=seed, default=0, help="seed of the sensor noise (default 0)")
-    p.add_argument("--plant-fmu", metavar="PATH.fmu",
+    p.add_argument("--plant-fmu", type=_path_text, metavar="PATH.fmu",
                    help="an FMI 2.0 co-simulation FMU as the car instead of the native plant "
                         "(docs/fmi.md)")
-    p.add_argument("--fmu-map", metavar="MAP.toml",
+    p.add_argument("--fmu-map", type=_path_text, metavar="MAP.toml",
                    help="the FMU's variable map (default: our own export's names)")
     p.add_argument("--ecu-actuators", default=None,
                    choices=["hardware", "lag-only", "rate-only", "ideal"],
@@ -77,8 +84,9 @@ def _add_run_parser(sub: argparse._SubParsersAction) -> None:
                         "[0, 1]), sensor-/cmd-/status-KIND:ARGS (rates in [0, 1]), "
                         "foreign-crc|counter|unknown:HZ (HZ in (0, 1e5]), "
                         "foreign-overlimit|hijack:T_S")
-    p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/); "
-                   "one that holds an earlier run is refused unless --force")
+    p.add_argument("--out", type=path_arg,
+                   help="output folder (default: a new folder under runs/); "
+                        "one that holds an earlier run is refused unless --force")
     p.add_argument("--force", action="store_true",
                    help="replace the records of an earlier run in --out")
     p.add_argument("--duration", type=ranged(RUN_DURATION_S), default=None, metavar="S",

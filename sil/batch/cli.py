@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from dbc.validate import ANY_FINITE, Range, ranged
+from dbc.validate import ANY_FINITE, Range, path_arg, ranged
 from sil.batch.engine import EngineError
 from sil.batch.params import SpecError
 from sil.rig.validate import unwritable
@@ -42,7 +42,7 @@ def _add_cluster_flags(p: argparse.ArgumentParser) -> None:
                    metavar="S", help="with --scheduler: seconds to reach it and for the workers "
                                      "to join before giving up (default 30)")
     p.add_argument("--force", action="store_true", help="re-run cached points")
-    p.add_argument("--cache", type=Path, default=None,
+    p.add_argument("--cache", type=path_arg, default=None,
                    help="cache folder (default: OUT/runs); share it between sweeps and studies")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -52,8 +52,8 @@ def add_sweep_parser(sub: argparse._SubParsersAction) -> None:
                        description="Run every point of SPEC (a grid or list over any `sil run` "
                                    "parameter, docs/sweeps.md) in lockstep on Dask; write "
                                    "points.parquet, points.csv, sweep.json and heatmaps.")
-    p.add_argument("spec", type=Path, metavar="SPEC.toml")
-    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("spec", type=path_arg, metavar="SPEC.toml")
+    p.add_argument("--out", type=path_arg, required=True, help="output folder")
     p.add_argument("--no-plots", action="store_true")
     _add_cluster_flags(p)
 
@@ -82,7 +82,7 @@ def add_envelope_parser(sub: argparse._SubParsersAction) -> None:
                    help="friction values, comma-separated (default: the baseline's, 1.0)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="fix a parameter for every run (e.g. actuators=ideal); repeatable")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", type=path_arg, default=None,
                    help="output folder (default runs/envelope-MANEUVER-VARY)")
     _add_cluster_flags(p)
 

@@ -355,12 +355,12 @@ def run_study(out: Path, vehicle: str = "default", quick: bool = False, force: b
 
 def add_study_parser(sub: argparse._SubParsersAction) -> None:
     """The ``sil study`` subcommand (hooked into sil/cli.py's subparsers)."""
-    from dbc.validate import Range, ranged
+    from dbc.validate import Range, path_arg, ranged
     from sil.batch.cli import _scheduler
 
     p = sub.add_parser("study", help="run a study of many runs and write a report")
     p.add_argument("name", choices=["paper"], help="which study (paper: section IV)")
-    p.add_argument("--out", type=Path, default=Path("runs/study-paper"),
+    p.add_argument("--out", type=path_arg, default=Path("runs/study-paper"),
                    help="output folder (report.md, results.json, figures, runs/ cache)")
     p.add_argument("--quick", action="store_true",
                    help="reduced set for CI, claims judged at 80 km/h only")
@@ -374,7 +374,7 @@ def add_study_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scheduler", type=_scheduler, default=None, metavar="tcp://HOST:PORT",
                    help="run on this Dask scheduler instead of a local cluster (lockstep only)")
     p.add_argument("--force", action="store_true", help="re-run cached runs")
-    p.add_argument("--cache", type=Path, default=None,
+    p.add_argument("--cache", type=path_arg, default=None,
                    help="cache folder (default: OUT/runs); share it between studies")
     p.add_argument("--groups", default=None,
                    help="comma-separated subset of A,B,C,D,combined (default: all)")
@@ -388,7 +388,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     from sil.batch.engine import EngineError
 
     groups = None
-    if args.groups:
+    if args.groups is not None:
         groups = [g.strip() for g in args.groups.split(",") if g.strip()]
         unknown = [g for g in groups if g not in GROUPS]
         if unknown or not groups:

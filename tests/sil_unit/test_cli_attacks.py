@@ -116,3 +116,31 @@ def test_force_clears_every_file_a_run_writes(tmp_path: Path) -> None:
         (tmp_path / name).write_text("old")
     validate.prepare_out(tmp_path, force=True)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "dlc", "--mode", "lockstep", "--out", ""],
+    ["run", "dlc", "--plant-fmu", ""],
+    ["study", "paper", "--out", ""],
+    ["study", "paper", "--cache", " "],
+    ["sweep", "", "--out", "{tmp}"],
+    ["sweep", "{tmp}/s.toml", "--out", ""],
+    ["envelope", "--from", "60", "--to", "80", "--criterion", "cones_struck == 0", "--out", ""],
+], ids=["run-out", "run-fmu", "study-out", "study-cache", "sweep-spec", "sweep-out",
+        "envelope-out"])
+def test_an_empty_path_is_bad_input_not_the_current_folder(argv, tmp_path) -> None:
+    """``Path("")`` is ``.``: an empty --out once wrote a whole study's figures into the
+    folder the user stood in."""
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    res = subprocess.run([sys.executable, "-m", "sil.cli", *argv], capture_output=True,
+                         text=True, check=False, timeout=120, cwd=tmp_path)
+    prog = "sil" if argv[0] == "run" else f"sil {argv[0]}"
+    _one_line_exit_2(res, prog, "expected a path, got an empty string")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_study_with_an_empty_groups_list_is_refused(tmp_path) -> None:
+    res = _run(["-m", "sil.cli", "study", "paper", "--groups", "", "--out",
+                str(tmp_path / "out")])
+    _one_line_exit_2(res, "sil study", "--groups: unknown groups []")
+    assert not (tmp_path / "out").exists()
