@@ -97,7 +97,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from sil.batch.sweep import run_sweep
 
     try:
-        spec = sweep_spec.load(args.spec)
+        try:
+            spec = sweep_spec.load(args.spec)
+        except UnicodeDecodeError as exc:
+            raise SpecError(f"spec {args.spec} is not UTF-8 text ({exc.reason} at byte "
+                            f"{exc.start})") from None
         problem = unwritable(args.out)
         if problem is not None:
             raise SpecError(f"--out {args.out}: {problem}")

@@ -144,3 +144,11 @@ def test_study_with_an_empty_groups_list_is_refused(tmp_path) -> None:
                 str(tmp_path / "out")])
     _one_line_exit_2(res, "sil study", "--groups: unknown groups []")
     assert not (tmp_path / "out").exists()
+
+
+def test_sweep_spec_that_is_not_utf8_is_one_line(tmp_path) -> None:
+    spec = tmp_path / "s.toml"
+    spec.write_bytes(b"\xff\xfe name = 1")
+    res = _run(["-m", "sil.cli", "sweep", str(spec), "--out", str(tmp_path / "out")])
+    _one_line_exit_2(res, "sil sweep", f"spec {spec} is not UTF-8 text")
+    assert not (tmp_path / "out").exists()
