@@ -58,6 +58,10 @@ def _frame(draw, kind: str, last: dict[int, tuple[int, int]], counters: dict[int
         i = draw(st.integers(0, 1))
         values[i] = prev[i] + draw(st.sampled_from([1, -1])) * (rate_raw * draw(st.integers(1, 3))
                                                                  + draw(st.integers(0, 1)))
+        # a frame can carry only what its signal's bits hold (over-rate steps from an
+        # over-limit last value would otherwise leave the 16-bit range)
+        bits = spec.signals[i].length
+        values[i] = int(np.clip(values[i], -(1 << (bits - 1)), (1 << (bits - 1)) - 1))
     elif kind == "dbc_range":
         values[draw(st.integers(0, 1))] = draw(st.sampled_from(
             [spec.signals[0].raw_max + 1, spec.signals[0].raw_min - 1]))
