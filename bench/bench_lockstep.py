@@ -32,12 +32,15 @@ STAGES: tuple[tuple[str, str, str | None, str], ...] = (
     ("  of it Controller.step", "ecu.controller", "Controller", "step"),
     ("ECU release (monitor, send bookkeeping)", "ecu.node", "EcuCore", "release"),
     ("ECU sensor receive (EcuCore.feed_all)", "ecu.node", "EcuCore", "feed_all"),
+    ("ECU sensor receive, rows (feed_frames)", "ecu.node", "EcuCore", "feed_frames"),
     ("plant publish (sensors, frames, truth row)", "plant.core", "PlantCore", "publish"),
+    ("plant publish, burst (publish_burst)", "plant.core", "PlantCore", "publish_burst"),
     ("plant integrate (PlantCore.integrate_to)", "plant.core", "PlantCore", "integrate_to"),
     ("plant command intake (receive_all)", "plant.core", "PlantCore", "receive_all"),
     ("bus: send bursts", "sil.rig.lockstep", None, "send_burst"),
     ("bus: drain queues", "sil.rig.lockstep", "LockstepBus", "drain"),
     ("BLF log", "sil.rig.records", "BusLogWriter", "log"),
+    ("BLF log, burst (log_burst)", "sil.rig.records", "BusLogWriter", "log_burst"),
     ("ECU cycle records", "sil.rig.rows", "CycleRows", "append"),
 )
 

@@ -105,36 +105,81 @@ def decode_frames(data: np.ndarray, kinds: np.ndarray, sig_i: np.ndarray, sig_f:
         if k < 0:
             status[j] = NOT_DECODED
             continue
-        n = msg[k, MSG_LENGTH]
         base = pos
-        pos += n
-        crc = np.int64(msg[k, MSG_CRC_REGISTER])
-        for b in range(1, n):
-            crc = np.int64(crc_step[crc ^ np.int64(data[base + b])])
-        if crc ^ crc_xor_out != np.int64(data[base]):
-            status[j] = REJECT_CRC
+        pos += msg[k, MSG_LENGTH]
+        status[j] = _decode_one(data, base, j, k, sig_i, sig_f, msg, crc_step, crc_xor_out,
+                                counter_invalid, rad_per_deg, counters, values)
+
+
+# decode_rows' verdicts beyond decode_frames' (the checks before decoding)
+ROW_UNKNOWN_ID, ROW_NOT_MINE, ROW_LENGTH = 5, 6, 7
+ID_UNKNOWN, ID_NOT_MINE = -1, -2  # id_kind entries of IDs that are not this receiver's
+MAX_STANDARD_ID = 0x7FF  # id_kind covers the 11-bit IDs
+
+
+@njit(cache=True)
+def decode_rows(ids: np.ndarray, dlcs: np.ndarray, rows: np.ndarray, id_kind: np.ndarray,
+                sig_i: np.ndarray, sig_f: np.ndarray, msg: np.ndarray, crc_step: np.ndarray,
+                crc_xor_out: int, counter_invalid: int, rad_per_deg: float,
+                kinds: np.ndarray, status: np.ndarray, counters: np.ndarray,
+                values: np.ndarray) -> None:
+    """``decode_frames`` over a burst of standard-ID data frames as rows (frame ``j``: ID
+    ``ids[j]``, its bytes ``rows[j, :dlcs[j]]``), with the receiver's checks before
+    decoding: an ID outside ``id_kind`` or marked ID_UNKNOWN is ROW_UNKNOWN_ID, one marked
+    ID_NOT_MINE (the other direction's) ROW_NOT_MINE, a DLC other than the message's length
+    ROW_LENGTH; every other frame is message ``kinds[j] = id_kind[ids[j]]``, decoded as
+    ``decode_frames`` decodes it (``kinds[j]`` is -1 for the frames not decoded)."""
+    flat = rows.reshape(-1)
+    width = rows.shape[1]
+    for j in range(ids.size):
+        fid = ids[j]
+        kinds[j] = -1
+        k = id_kind[fid] if 0 <= fid < id_kind.size else ID_UNKNOWN
+        if k == ID_NOT_MINE:
+            status[j] = ROW_NOT_MINE
             continue
-        c = np.int64(data[base + 1]) & 15
-        if c == counter_invalid:
-            status[j] = REJECT_COUNTER
+        if k < 0:
+            status[j] = ROW_UNKNOWN_ID
             continue
-        word = np.uint64(0)
-        for b in range(n):
-            word |= np.uint64(data[base + b]) << np.uint64(8 * b)
-        verdict = DECODED
-        begin = msg[k, MSG_SIG_BEGIN]
-        for s in range(begin, msg[k, MSG_SIG_END]):
-            length = sig_i[s, DEC_LENGTH]
-            mask = (np.uint64(1) << np.uint64(length)) - np.uint64(1)
-            r = np.int64((word >> np.uint64(sig_i[s, DEC_START])) & mask)
-            if sig_i[s, DEC_SIGNED] and (r >> (length - 1)) & 1:
-                r -= np.int64(1) << length
-            if r < sig_i[s, DEC_RAW_MIN] or r > sig_i[s, DEC_RAW_MAX]:
-                verdict = REJECT_RANGE
-                break
-            v = r * sig_f[s, SIG_SCALE] + sig_f[s, SIG_OFFSET]
-            if sig_i[s, DEC_DEGREES]:
-                v = v * rad_per_deg
-            values[j, s - begin] = v
-        status[j] = verdict
-        counters[j] = c
+        if dlcs[j] != msg[k, MSG_LENGTH]:
+            status[j] = ROW_LENGTH
+            continue
+        kinds[j] = k
+        status[j] = _decode_one(flat, width * j, j, k, sig_i, sig_f, msg, crc_step,
+                                crc_xor_out, counter_invalid, rad_per_deg, counters, values)
+
+
+@njit(cache=True)
+def _decode_one(data: np.ndarray, base: int, j: int, k: int, sig_i: np.ndarray,
+                sig_f: np.ndarray, msg: np.ndarray, crc_step: np.ndarray, crc_xor_out: int,
+                counter_invalid: int, rad_per_deg: float, counters: np.ndarray,
+                values: np.ndarray) -> int:
+    """Frame ``j``, message ``k``, its bytes from ``data[base]``: the verdict; for a
+    decoded frame its counter in ``counters[j]`` and its values in ``values[j]``."""
+    n = msg[k, MSG_LENGTH]
+    crc = np.int64(msg[k, MSG_CRC_REGISTER])
+    for b in range(1, n):
+        crc = np.int64(crc_step[crc ^ np.int64(data[base + b])])
+    if crc ^ crc_xor_out != np.int64(data[base]):
+        return REJECT_CRC
+    c = np.int64(data[base + 1]) & 15
+    if c == counter_invalid:
+        return REJECT_COUNTER
+    word = np.uint64(0)
+    for b in range(n):
+        word |= np.uint64(data[base + b]) << np.uint64(8 * b)
+    begin = msg[k, MSG_SIG_BEGIN]
+    for s in range(begin, msg[k, MSG_SIG_END]):
+        length = sig_i[s, DEC_LENGTH]
+        mask = (np.uint64(1) << np.uint64(length)) - np.uint64(1)
+        r = np.int64((word >> np.uint64(sig_i[s, DEC_START])) & mask)
+        if sig_i[s, DEC_SIGNED] and (r >> (length - 1)) & 1:
+            r -= np.int64(1) << length
+        if r < sig_i[s, DEC_RAW_MIN] or r > sig_i[s, DEC_RAW_MAX]:
+            return REJECT_RANGE
+        v = r * sig_f[s, SIG_SCALE] + sig_f[s, SIG_OFFSET]
+        if sig_i[s, DEC_DEGREES]:
+            v = v * rad_per_deg
+        values[j, s - begin] = v
+    counters[j] = c
+    return DECODED

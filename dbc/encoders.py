@@ -19,6 +19,7 @@ from dbc._codegen import (
     _Message,
     _new_object,
 )
+from dbc.burst import FrameBurst
 from dbc.e2e import COUNTER_MODULO, CRC_STEP, CRC_XOR_OUT, crc8_from_register
 from dbc.spec import (
     _WRAP_FIELDS,
@@ -172,6 +173,28 @@ class SensorEncoder(_Encoder):
         """``encode`` of the ``Sensors`` whose flat vector (``dbc.types``) is ``values``:
         the same frames, counters and errors, built by one compiled call for the whole
         period (tested equal)."""
+        due, tables = self._encode_rows(values, force_all)
+        buf = tables.out.tobytes()
+        lengths = tables.lengths
+        frame_ids = tables.frame_ids
+        frames = []
+        for j, k in enumerate(due):
+            n = lengths[k]
+            frames.append(_data_frame(frame_ids[k], bytearray(buf[8 * j : 8 * j + n]), n))
+        return frames
+
+    def encode_vector_burst(self, values: np.ndarray, force_all: bool = False) -> FrameBurst:
+        """``encode_vector`` as one ``FrameBurst`` (timestamp 0.0): the same frames, in
+        order, their bytes the rows of this encoder's buffer, valid until its next call
+        (tested equal)."""
+        due, tables = self._encode_rows(values, force_all)
+        ids, dlcs = tables.burst_meta[due]
+        return FrameBurst(ids, dlcs, tables.out[: len(due)])
+
+    def _encode_rows(self, values: np.ndarray, force_all: bool
+                     ) -> tuple[tuple[int, ...], _SensorVectorTables]:
+        """The frames due this period into the rows of the tables' ``out`` by the
+        compiled encoder, the alive counters advanced: the due messages and the tables."""
         tables = self._vector_tables
         if tables is None:
             tables = self._vector_tables = _SensorVectorTables(self._specs)
@@ -181,21 +204,14 @@ class SensorEncoder(_Encoder):
         ctr = tables.counters[: len(due)]
         for j, k in enumerate(due):
             ctr[j] = counters[k]
-        out = tables.out
-        bad = tables.encode(values, due_idx, ctr, out)
+        bad = tables.encode(values, due_idx, ctr, tables.out)
         if bad >= 0:  # a non-finite value: the generated builders raise as encode does
             self.encode(sensors_from_vector(values), force_all)
             raise AssertionError("encode accepted values encode_vector refused")
         self._tick = t + 1
-        buf = out.tobytes()
-        lengths = tables.lengths
-        frames = []
-        for j, k in enumerate(due):
-            c = counters[k]
-            counters[k] = (c + 1) % COUNTER_MODULO
-            n = lengths[k]
-            frames.append(_data_frame(tables.frame_ids[k], bytearray(buf[8 * j : 8 * j + n]), n))
-        return frames
+        for k in due:
+            counters[k] = (counters[k] + 1) % COUNTER_MODULO
+        return due, tables
 
 
 def _data_frame_reference(frame_id: int, data: bytearray, dlc: int) -> can.Message:
@@ -270,6 +286,10 @@ class _SensorVectorTables:
         for t in range(self._cycle):
             ks = tuple(k for k, s in enumerate(specs) if t % s.period_ticks == s.phase_ticks)
             self._due.append((ks, np.array(ks, dtype=np.int64)))
+        # per set of due messages: the burst's frame IDs and DLCs
+        self.burst_meta = {ks: (tuple(self.frame_ids[k] for k in ks),
+                                tuple(self.lengths[k] for k in ks))
+                           for ks in {every, *(d[0] for d in self._due)}}
         self._crc_xor_out = int(CRC_XOR_OUT)
 
     def due_at(self, tick: int) -> tuple[tuple[int, ...], np.ndarray]:

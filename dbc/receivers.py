@@ -43,6 +43,7 @@ from dbc._codegen import (
     _frame_decoder,
     compile_source,
 )
+from dbc.burst import FrameBurst
 from dbc.e2e import COUNTER_INVALID, COUNTER_MODULO, CRC_STEP, CRC_XOR_OUT
 from dbc.spec import MAX_COUNTER_DELTA, FrameSpec, _spec_by_id, _specs
 from dbc.types import Commands, EcuMode, EcuStatus, Sensors
@@ -116,6 +117,8 @@ class _BurstDecoder:
         # per ID the receiver's (receive entry, message index, length)
         self.table: dict[int, tuple] = {fid: (e, self.index[fid], e[0].length)
                                         for fid, e in (by_id or {}).items()}
+        # per message index the receiver's receive entry
+        self.entries: tuple = tuple((by_id or {}).get(s.frame_id) for s in specs)
         self.n_signals = tuple(len(s.signals) for s in specs)
         self._kernel = K.decode_frames
         self._sig_i = np.array(sig_i, dtype=np.int64).reshape(-1, 6)
@@ -124,6 +127,17 @@ class _BurstDecoder:
         self._crc_step = np.array(CRC_STEP, dtype=np.int64)
         self._width = max(self.n_signals, default=0) or 1
         self._alloc(16)
+        # per 11-bit ID: its message index, or not this receiver's (the other direction's
+        # IDs apart), for decode_rows
+        self._id_kind = np.full(K.MAX_STANDARD_ID + 1, K.ID_UNKNOWN, dtype=np.int64)
+        for fid in _spec_by_id():
+            if 0 <= fid <= K.MAX_STANDARD_ID:
+                self._id_kind[fid] = K.ID_NOT_MINE
+        for fid, k in self.index.items():
+            if 0 <= fid <= K.MAX_STANDARD_ID:
+                self._id_kind[fid] = k
+        self._rows_kernel = K.decode_rows
+        self._row_arrays: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
     @classmethod
     def for_specs(cls, specs: tuple[FrameSpec, ...], by_id: dict) -> _BurstDecoder | None:
@@ -155,6 +169,30 @@ class _BurstDecoder:
         self._kernel(data, k, self._sig_i, self._sig_f, self._msg, self._crc_step,
                      int(CRC_XOR_OUT), COUNTER_INVALID, _RAD_PER_DEG, status, counters, values)
         return status.tolist(), counters.tolist(), values.tolist()
+
+    def decode_rows(self, burst: FrameBurst) -> tuple[list, list, list, list]:
+        """Verdicts (``dbc._kernels.decode_rows``'), counters, value rows and message
+        indices of a burst's frames, as Python lists."""
+        n = len(burst.ids)
+        if n > self._kinds.size:
+            self._alloc(2 * n)
+        key = (burst.ids, burst.dlcs)
+        arrays = self._row_arrays.get(key)
+        if arrays is None:
+            arrays = (np.array(burst.ids, dtype=np.int64), np.array(burst.dlcs, dtype=np.int64))
+            if len(self._row_arrays) < _ROW_LAYOUTS_MAX:
+                self._row_arrays[key] = arrays
+        kinds, status = self._kinds[:n], self._status[:n]
+        counters, values = self._counters[:n], self._values[:n]
+        self._rows_kernel(arrays[0], arrays[1], burst.data, self._id_kind, self._sig_i,
+                          self._sig_f, self._msg, self._crc_step, int(CRC_XOR_OUT),
+                          COUNTER_INVALID, _RAD_PER_DEG, kinds, status, counters, values)
+        return status.tolist(), counters.tolist(), values.tolist(), kinds.tolist()
+
+
+_ROW_LAYOUTS_MAX = 64  # distinct (IDs, DLCs) burst layouts whose arrays a decoder keeps
+# decode_rows' verdicts of the checks before decoding (dbc._kernels.ROW_*; tested equal)
+_ROW_UNKNOWN_ID, _ROW_NOT_MINE, _ROW_LENGTH = 5, 6, 7
 
 
 class _Receiver:
@@ -240,7 +278,7 @@ class _Receiver:
 
     def _take(
         self,
-        msg: can.Message,
+        msg: can.Message | None,
         entry: tuple[FrameSpec, _Slot, Callable],
         counter: int,
         values: tuple[float, ...],
@@ -262,7 +300,7 @@ class _Receiver:
             delta = (counter - ref) % COUNTER_MODULO
             if delta == 0 or delta > MAX_COUNTER_DELTA:
                 return self._reject("counter")  # repeat or jump: the reference stays
-        if veto is not None:
+        if veto is not None and msg is not None:
             reason = veto(msg)
             if reason is not None:
                 return RxResult(False, reason)
@@ -363,6 +401,67 @@ class _Receiver:
                         self._reject(decoded)
                     else:
                         take(msg, entry, decoded[0], decoded[1], now, None)
+                else:
+                    self._reject(_BURST_REJECTS[verdict])
+            except Exception:
+                self._reject("malformed")
+        self.accepted += accepted
+
+    def feed_frames(self, burst: FrameBurst, now: float | None = None) -> None:
+        """``feed_burst`` of ``burst.messages()`` from the burst's rows: the checks before
+        decoding (ID, length), E2E and decoding of every frame in one compiled call, then
+        the same verdicts, counts (in the same order) and state (tested equal). Never
+        raises."""
+        if not self._burst_built:
+            self._burst = _BurstDecoder.for_specs(self._specs, self._by_id)
+            self._burst_built = True
+        burst_dec = self._burst
+        if burst_dec is None or burst.data.shape[1:] != (8,):
+            self.feed_burst(burst.messages(), now)
+            return
+        try:
+            status, counters, values, kinds = burst_dec.decode_rows(burst)
+        except Exception:  # rows the kernel cannot read: frame by frame finds the reasons
+            self.feed_burst(burst.messages(), now)
+            return
+        entries = burst_dec.entries
+        n_signals = burst_dec.n_signals
+        take = self._take
+        clock = self._clock
+        accepted = 0
+        for j, verdict in enumerate(status):
+            try:
+                if verdict == _DECODED:
+                    k = kinds[j]
+                    entry = entries[k]
+                    counter = counters[j]
+                    vals = tuple(values[j][: n_signals[k]])
+                    t = clock() if now is None else now
+                    # the frame _take accepts taken here, any other through _take (as in
+                    # feed_burst)
+                    slot = entry[1]
+                    timeout_s = entry[0].timeout_s
+                    t_ref = slot.t_ref
+                    t_last = slot.t_last
+                    ref = slot.counter
+                    if (t_ref is not None and ref is not None and t - t_ref <= timeout_s
+                            and (t_last is None or slot.stale_counted
+                                 or t - t_last <= timeout_s)
+                            and 0 < (counter - ref) % COUNTER_MODULO <= MAX_COUNTER_DELTA):
+                        slot.counter = counter
+                        slot.t_ref = t
+                        slot.t_last = t
+                        slot.values = vals
+                        slot.stale_counted = False
+                        accepted += 1
+                    else:
+                        take(None, entry, counter, vals, t, None)
+                elif verdict == _ROW_NOT_MINE:
+                    self._not_taken("not_mine")
+                elif verdict == _ROW_UNKNOWN_ID:
+                    self._reject("unknown_id")
+                elif verdict == _ROW_LENGTH:
+                    self._reject("length")
                 else:
                     self._reject(_BURST_REJECTS[verdict])
             except Exception:

@@ -16,6 +16,7 @@ import numpy as np
 
 import dbc
 from dbc import limits
+from dbc.burst import FrameBurst
 from dbc.codec import command_specs, compile_source, frame_lines, status_specs
 from dbc.e2e import COUNTER_MODULO
 from dbc.types import Commands, EcuStatus, Sensors
@@ -204,6 +205,7 @@ class EcuCore:
         for frame in frames:
             receiver.feed(frame)
         dbc.SensorReceiver(clock=self.clock).feed_burst(frames)
+        dbc.SensorReceiver(clock=self.clock).feed_frames(FrameBurst.from_messages(frames))
         receiver.value()
         monitor = CommandFeedbackMonitor(self.feedback.config)
         monitor.note_commands(np.zeros(4), np.zeros(4))
@@ -233,6 +235,25 @@ class EcuCore:
                 rx.append(msg)
         if rx:
             self.receiver.feed_burst(rx)
+
+    def feed_frames(self, burst: FrameBurst) -> None:
+        """``feed_all`` of ``burst.messages()`` from the burst's rows (tested equal): a
+        frame with a command ID to the foreign-sender check as its message, the others to
+        the receiver's row path (checked and decoded by one compiled call)."""
+        command_ids = self._command_ids
+        if command_ids.isdisjoint(burst.ids):
+            self.receiver.feed_frames(burst)
+            return
+        heard = self.feedback.heard
+        clock = self.clock
+        rest = []
+        for j, fid in enumerate(burst.ids):
+            if fid in command_ids:
+                heard(burst.message(j), clock())
+            else:
+                rest.append(j)
+        if rest:
+            self.receiver.feed_frames(burst.select(rest))
 
     def _inputs_ok(self, now: float) -> tuple[bool, Sensors | None]:
         sensors = self.receiver.value()

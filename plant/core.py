@@ -19,6 +19,7 @@ import can
 import numpy as np
 
 import dbc
+from dbc.burst import FrameBurst
 from dbc.rowstream import RowStreamWriter
 from dbc.types import Sensors
 from plant.intake import CommandIntake
@@ -231,6 +232,24 @@ class PlantCore:
         else:
             frames = self.encoder.encode(self.plant.sensors())
         self.frames_encoded += len(frames)
+        self._record(t_mono_s)
+        return frames
+
+    def publish_burst(self, t_mono_s: float) -> FrameBurst:
+        """``publish`` as one ``FrameBurst`` stamped ``t_mono_s`` (the same frames, counters
+        and truth row; tested equal): the encoder's rows, valid until the next call."""
+        vector = self._sensor_vector
+        if vector is not None:
+            burst = self.encoder.encode_vector_burst(vector())
+        else:
+            burst = FrameBurst.from_messages(self.encoder.encode(self.plant.sensors()), 0.0)
+        burst.timestamp = t_mono_s
+        self.frames_encoded += len(burst.ids)
+        self._record(t_mono_s)
+        return burst
+
+    def _record(self, t_mono_s: float) -> None:
+        """The truth row of this publication instant (to the table and/or ``on_row``)."""
         if self.truth_table is not None:
             r = self.truth_table.new_row()
             r[0] = t_mono_s
@@ -242,7 +261,6 @@ class PlantCore:
                          "failsafe": self.intake.failsafe}
             row.update(self.plant.truth())
             self.on_row(row)
-        return frames
 
     def summary(self) -> dict:
         """The plant side's record of the run (the summary composes it with the ECU's)."""

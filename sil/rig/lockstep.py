@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any, cast
 import can
 from can.interfaces.virtual import VirtualBus
 
+from dbc.burst import FrameBurst
 from dbc.codec import MESSAGE_SLOTS_KNOWN
 from ecu.node import EcuCore
 from ecu.options import Options
@@ -212,6 +213,7 @@ def run_lockstep(
     ecu_offset_s: float = 0.0003,
     command_delay_s: float = 0.002,
     stop: Callable[[], bool] | None = None,
+    bursts: bool | None = None,
 ) -> RunRecords:
     """Run one maneuver in lockstep; return the same records as the real-time rig.
 
@@ -221,6 +223,15 @@ def run_lockstep(
     sending and receiving (the car keeps rolling). ``bus.blf`` is written by a logger node on the
     same virtual channel, so it holds what was on the wire. ``stop`` (checked once per
     cycle) ends the run early with the records so far (an interrupt).
+
+    ``bursts``: how frames pass between the nodes. Without frame faults and foreign node
+    (``None``, the default, or ``True``), each period's sensor frames go from the plant's
+    encoder to the ECU's receiver and the bus log as one ``dbc.burst.FrameBurst`` (IDs,
+    DLCs and a matrix of bytes), and the ECU's frames, as its monitor passed them, to the
+    plant's intake and the log without a copy: the frames, records and summary of the
+    python-can path, every frame byte for byte in ``bus.blf`` (tested equal). With frame
+    faults or a foreign node (or ``bursts=False``) every frame is a ``can.Message`` on
+    python-can's virtual bus, through the fault wrappers, as on a real bus.
     """
     clock = VirtualClock()
     channel = f"lockstep-{uuid.uuid4().hex}"
@@ -236,6 +247,10 @@ def run_lockstep(
     foreign = ForeignNode(plan.foreign, seed=plan.seed, t0_s=0.0) if plan.foreign else None
     foreign_bus = LockstepBus(channel=channel, preserve_timestamps=True) if foreign else None
     overrun = overrun_hook(plan.overruns, seed=plan.seed)
+    direct = plant_bus is plant_wire and ecu_bus is ecu_wire and foreign is None
+    if bursts and not direct:
+        raise ValueError("frame bursts need a run without frame faults and foreign node")
+    direct = direct and bursts is not False
     budget_s = cfg.budget_ms * 1e-3
     plant = make_plant(cfg)
     core = EcuCore(cfg.ecu_calibration(), Options(**cfg.options()), reference,
@@ -284,6 +299,10 @@ def run_lockstep(
             blf.log(msgs)
             return len(msgs)
 
+        log_burst = blf.log_burst
+        log = blf.log
+        sensor_burst: FrameBurst | None = None  # direct: the ECU's and the plant's inbox
+        command_frames: list[can.Message] = []
         try:
             for k in range(n_cycles + 1):
                 if stop is not None and stop():
@@ -292,18 +311,30 @@ def run_lockstep(
                     gc.collect(0)
                 t_k = k * period_s
                 clock.t = t_k
-                sensor_frames = plant_core.publish(t_k)  # the car keeps rolling after a kill
-                if t_k < t_kill_plant:
-                    send_burst(plant_bus, sensor_frames, t_k)
-                foreign_turn(t_k)
-                frames += log_wire()
+                if direct:  # the car keeps rolling after a kill
+                    burst = plant_core.publish_burst(t_k)
+                    if t_k < t_kill_plant:
+                        n = len(burst.ids)
+                        plant_wire.sent += n
+                        log_burst(burst)
+                        frames += n
+                        sensor_burst = burst
+                else:
+                    sensor_frames = plant_core.publish(t_k)
+                    if t_k < t_kill_plant:
+                        send_burst(plant_bus, sensor_frames, t_k)
+                    foreign_turn(t_k)
+                    frames += log_wire()
                 if k == n_cycles:
                     break
                 clock.t = t_k + ecu_offset_s
                 if first_cycle_unix_s is None:
                     first_cycle_unix_s = time.time()
                 if t_k < t_kill_ecu:
-                    core.feed_all(received(ecu_bus))
+                    if not direct:
+                        core.feed_all(received(ecu_bus))
+                    elif sensor_burst is not None:
+                        core.feed_frames(sensor_burst)
                     result = core.cycle(now=clock.t, overrun_last_cycle=overran)
                     delay_s = overrun(k, t_k) if overrun is not None else 0.0
                     t_done = clock.t + delay_s  # virtual time: compute itself takes none
@@ -314,15 +345,27 @@ def run_lockstep(
                         sent = core.discard(result)
                     else:
                         sent = core.release(result, clock.t)
-                    send_burst(ecu_bus, sent, t_done)
+                    if direct:
+                        for msg in sent:
+                            msg.timestamp = t_done
+                        ecu_wire.sent += len(sent)
+                        log(sent)
+                        frames += len(sent)
+                        command_frames = sent
+                    else:
+                        send_burst(ecu_bus, sent, t_done)
                     ecu_rows.append(result, clock.t, t_done, overran)
-                foreign_turn(clock.t)
-                frames += log_wire()
+                sensor_burst = None
+                if not direct:
+                    foreign_turn(clock.t)
+                    frames += log_wire()
                 t_cmd = t_k + command_delay_s
                 plant_core.integrate_to(t_cmd)
                 clock.t = t_cmd
                 if t_k < t_kill_plant:
-                    plant_core.receive_all(received(plant_bus), t_cmd)
+                    plant_core.receive_all(command_frames if direct else received(plant_bus),
+                                           t_cmd)
+                command_frames = []
                 plant_core.integrate_to(t_k + period_s)
         finally:
             gc.unfreeze()

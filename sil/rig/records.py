@@ -26,6 +26,7 @@ import numpy as np
 from can.io import blf as _blf
 
 from dbc import rowstream
+from dbc.burst import FrameBurst
 from plant.core import RowTable, truth_row_layout
 from sil.rig.rows import CycleRows
 from sil.scenario.trace import AFV_VERTICES, WHEEL_NAMES, Trace
@@ -64,6 +65,17 @@ _BLF_CAN_HEAD = struct.pack("<4sHHLLLHH", b"LOBJ", _BLF_HEADER_SIZE, 1, _BLF_CAN
 _BLF_CAN_TAIL = struct.Struct("<QHBBL8s")
 if len(_BLF_CAN_HEAD) + _BLF_CAN_TAIL.size != _BLF_CAN_OBJECT.size:
     raise ImportError("BusLogWriter's split of the BLF object does not add up")
+# The same object as a numpy record (``log_burst``: a burst's objects in one array)
+_BLF_CAN_RECORD = np.dtype({
+    "names": ["signature", "header_size", "header_version", "object_size", "object_type",
+              "flags", "client_index", "object_version", "timestamp", "channel",
+              "frame_flags", "dlc", "arbitration_id", "data"],
+    "formats": ["S4", "<u2", "<u2", "<u4", "<u4", "<u4", "<u2", "<u2", "<u8", "<u2", "u1",
+                "u1", "<u4", ("u1", (8,))],
+    "offsets": [0, 4, 6, 8, 12, 16, 20, 22, 24, 32, 34, 35, 36, 40],
+    "itemsize": _BLF_CAN_OBJECT.size,
+})
+_BURST_TEMPLATES_MAX = 64  # distinct (IDs, DLCs) layouts kept by one writer
 
 
 class BusLogWriter(can.BLFWriter):
@@ -83,6 +95,7 @@ class BusLogWriter(can.BLFWriter):
         super().__init__(file, *args, **kwargs)
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="blf") if background else None
         self._pending: list[Future] = []
+        self._burst_templates: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def _flush(self) -> None:
         if self._pool is None:
@@ -157,6 +170,53 @@ class BusLogWriter(can.BLFWriter):
         self.object_count += 1
         if self._buffer_size >= self.max_container_size:
             self._flush()
+
+    def log_burst(self, burst: FrameBurst) -> None:
+        """Log a burst's frames in order: the bytes and bookkeeping of ``log`` of
+        ``burst.messages()`` (tested equal), every object of the burst packed by a few
+        array operations on a record template of its IDs and DLCs."""
+        n = len(burst.ids)
+        if not n:
+            return
+        key = (burst.ids, burst.dlcs)
+        entry = self._burst_templates.get(key)
+        if entry is None:
+            entry = self._burst_template(burst.ids, burst.dlcs)
+            if len(self._burst_templates) < _BURST_TEMPLATES_MAX:
+                self._burst_templates[key] = entry
+        records, data, mask = entry
+        timestamp = burst.timestamp
+        start = self.start_timestamp
+        if start is None:
+            start = self.start_timestamp = int(timestamp * 1000) / 1000
+        self.stop_timestamp = timestamp
+        ns = int((timestamp - start) * 1e9)
+        records["timestamp"] = ns if ns > 0 else 0
+        np.bitwise_and(burst.data, mask, out=data)  # the bytes beyond a DLC are zero
+        self._buffer.append(records.tobytes())
+        self._buffer_size += n * _BLF_CAN_OBJECT.size
+        self.object_count += n
+        while self._buffer_size >= self.max_container_size and not self.file.closed:
+            self._flush()  # each container the first max_container_size bytes, as in log
+
+    def _burst_template(self, ids: tuple[int, ...], dlcs: tuple[int, ...]
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The BLF objects of frames ``ids`` / ``dlcs`` on this writer's channel, all but
+        timestamp and data filled; its data field; the mask of each frame's bytes."""
+        n = len(ids)
+        records = np.zeros(n, dtype=_BLF_CAN_RECORD)
+        records["signature"] = b"LOBJ"
+        records["header_size"] = _BLF_HEADER_SIZE
+        records["header_version"] = 1
+        records["object_size"] = _BLF_CAN_OBJECT.size
+        records["object_type"] = _blf.CAN_MESSAGE
+        records["flags"] = _blf.TIME_ONE_NANS
+        records["channel"] = self.channel
+        records["dlc"] = dlcs
+        records["arbitration_id"] = ids
+        mask = np.where(np.arange(8)[None, :] < np.asarray(dlcs)[:, None], 0xFF, 0
+                        ).astype(np.uint8)
+        return records, records["data"], mask
 
     def log_reference(self, msgs: list[can.Message]) -> None:
         """Log frames in order, one ``on_message_received`` each (``log``'s oracle)."""
