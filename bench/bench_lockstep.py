@@ -8,8 +8,12 @@ warm-up run. The wrappers add a little time of their own (about 0.3 us a call), 
 loop figure here is a little below ``bench_compare``'s. The CommonRoad MB model is timed
 in the same run (before and after) as the anchor of the loop's real-time factor.
 
+The loop runs its default frame path (each period's sensor frames as one array burst);
+``--messages`` times the python-can frame path too (every frame a ``can.Message`` on the
+virtual bus, the path a run with frame faults takes), stage beside stage.
+
 Usage:
-    .venv/bin/python bench/bench_lockstep.py [--maneuver dlc] [--repeats 3]
+    .venv/bin/python bench/bench_lockstep.py [--maneuver dlc] [--repeats 3] [--messages]
 """
 
 from __future__ import annotations
@@ -61,8 +65,10 @@ def _wrap(owner: object, attr: str, label: str, acc: collections.Counter) -> Cal
     return lambda: setattr(owner, attr, f)
 
 
-def stage_times(maneuver: str = "dlc", repeats: int = 3) -> tuple[float, dict[str, float]]:
-    """The loop's real-time factor (all repeats) and each stage's us per period."""
+def stage_times(maneuver: str = "dlc", repeats: int = 3, bursts: bool | None = None
+                ) -> tuple[float, dict[str, float]]:
+    """The loop's real-time factor (all repeats) and each stage's us per period
+    (``bursts``: ``run_lockstep``'s frame path; None: its default, the array path)."""
     import importlib
 
     from sil.rig.config import RunConfig
@@ -72,7 +78,7 @@ def stage_times(maneuver: str = "dlc", repeats: int = 3) -> tuple[float, dict[st
     cfg = RunConfig(maneuver=maneuver, mode="lockstep")
     man = maneuvers.build(maneuver, speed_mps=cfg.speed_mps)
     with tempfile.TemporaryDirectory() as tmp:  # warm-up: caches, JIT loads
-        run_lockstep(cfg, man.reference, man.duration_s, Path(tmp))
+        run_lockstep(cfg, man.reference, man.duration_s, Path(tmp), bursts=bursts)
     acc: collections.Counter = collections.Counter()
     undo = []
     for label, module, cls, attr in STAGES:
@@ -83,7 +89,8 @@ def stage_times(maneuver: str = "dlc", repeats: int = 3) -> tuple[float, dict[st
         periods = 0
         for _ in range(repeats):
             with tempfile.TemporaryDirectory() as tmp:
-                raw = run_lockstep(cfg, man.reference, man.duration_s, Path(tmp))
+                raw = run_lockstep(cfg, man.reference, man.duration_s, Path(tmp),
+                                   bursts=bursts)
             wall += raw.loop_wall_s or 0.0
             periods += len(raw.ecu_rows)
     finally:
@@ -98,18 +105,28 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--maneuver", default="dlc")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--messages", action="store_true",
+                    help="also time the python-can frame path (the one frame faults take), "
+                         "beside the array path")
     args = ap.parse_args(argv)
     from bench.bench_compare import commonroad_mb_rtf
 
     cr0 = commonroad_mb_rtf(1.0)
     rtf, stages = stage_times(args.maneuver, args.repeats)
+    rtf_msg, stages_msg = (stage_times(args.maneuver, args.repeats, bursts=False)
+                           if args.messages else (None, {}))
     cr1 = commonroad_mb_rtf(1.0)
     cr = 0.5 * (cr0 + cr1)
     print(f"lockstep {args.maneuver}: load {os.getloadavg()[0]:.2f}; loop {rtf:.2f}x real time "
           f"(with the timers); CommonRoad MB {cr0:.2f}x / {cr1:.2f}x before / after: "
           f"ratio {rtf / cr:.2f} (goal >= 10)")
+    if rtf_msg is not None:
+        print(f"  python-can frame path: loop {rtf_msg:.2f}x real time, ratio {rtf_msg / cr:.2f}")
+    head = "array path" + ("   python-can path" if stages_msg else "")
+    print(f"  {'us / period':46s} {head}")
     for label, us in stages.items():
-        print(f"  {label:46s} {us:8.1f} us / period")
+        other = f" {stages_msg[label]:17.1f}" if stages_msg else ""
+        print(f"  {label:46s} {us:10.1f}{other}")
     return 0
 
 

@@ -202,8 +202,7 @@ class SensorEncoder(_Encoder):
         due, due_idx = tables.all if force_all or t == 0 else tables.due_at(t)
         counters = self._counters
         ctr = tables.counters[: len(due)]
-        for j, k in enumerate(due):
-            ctr[j] = counters[k]
+        ctr[:] = [counters[k] for k in due]
         bad = tables.encode(values, due_idx, ctr, tables.out)
         if bad >= 0:  # a non-finite value: the generated builders raise as encode does
             self.encode(sensors_from_vector(values), force_all)

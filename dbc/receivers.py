@@ -117,8 +117,11 @@ class _BurstDecoder:
         # per ID the receiver's (receive entry, message index, length)
         self.table: dict[int, tuple] = {fid: (e, self.index[fid], e[0].length)
                                         for fid, e in (by_id or {}).items()}
-        # per message index the receiver's receive entry
-        self.entries: tuple = tuple((by_id or {}).get(s.frame_id) for s in specs)
+        # per message index: the receiver's receive entry, its slot, timeout and signal count
+        entries = tuple((by_id or {}).get(s.frame_id) for s in specs)
+        self.per_kind: tuple = tuple(
+            (e, None if e is None else e[1], s.timeout_s, len(s.signals))
+            for e, s in zip(entries, specs, strict=True))
         self.n_signals = tuple(len(s.signals) for s in specs)
         self._kernel = K.decode_frames
         self._sig_i = np.array(sig_i, dtype=np.int64).reshape(-1, 6)
@@ -424,23 +427,19 @@ class _Receiver:
         except Exception:  # rows the kernel cannot read: frame by frame finds the reasons
             self.feed_burst(burst.messages(), now)
             return
-        entries = burst_dec.entries
-        n_signals = burst_dec.n_signals
+        per_kind = burst_dec.per_kind
         take = self._take
         clock = self._clock
         accepted = 0
         for j, verdict in enumerate(status):
             try:
                 if verdict == _DECODED:
-                    k = kinds[j]
-                    entry = entries[k]
+                    entry, slot, timeout_s, n_signals = per_kind[kinds[j]]
                     counter = counters[j]
-                    vals = tuple(values[j][: n_signals[k]])
+                    vals = tuple(values[j][:n_signals])
                     t = clock() if now is None else now
                     # the frame _take accepts taken here, any other through _take (as in
                     # feed_burst)
-                    slot = entry[1]
-                    timeout_s = entry[0].timeout_s
                     t_ref = slot.t_ref
                     t_last = slot.t_last
                     ref = slot.counter

@@ -218,11 +218,10 @@ class PlantCore:
     def receive_all(self, msgs: list[can.Message], t_sim_s: float) -> None:
         """``receive`` each frame of a burst arriving together at ``t_sim_s``: the car
         runs up to then once (the later calls' integration is empty), then the intake
-        judges the frames in order (tested equal)."""
+        judges the frames in order in one call (``CommandIntake.feed_all``; tested
+        equal)."""
         self.integrate_to(t_sim_s)
-        feed = self.intake.feed
-        for msg in msgs:
-            feed(msg)
+        self.intake.feed_all(msgs)
 
     def publish(self, t_mono_s: float) -> list[can.Message]:
         """The sensor frames of the current state; records the truth row of this instant."""

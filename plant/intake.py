@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import can
 import numpy as np
@@ -86,6 +86,41 @@ class CommandIntake:
         self._judged = raw
         self._apply(fid, raw, signals[1], now)
         return True
+
+    def feed_all(self, msgs: Sequence[can.Message]) -> int:
+        """``feed`` each frame of ``msgs`` in order, in one call (the look-ups ``feed``
+        makes per frame made once): the same verdicts, counts and demands (tested
+        equal). Returns how many frames changed the demands."""
+        signals_of = self._signals
+        rx = self.receiver
+        accepting = rx._accepting
+        last_raw = self._last_raw
+        last_t = self._last_t
+        clock = self.clock
+        apply = self._apply
+        changed = 0
+        for msg in msgs:
+            fid = msg.arbitration_id
+            signals = signals_of.get(fid)
+            if signals is None:
+                continue
+            now = clock()
+            raw = None
+            entry = accepting.get(fid)
+            if entry is not None:
+                try:
+                    raw = entry[0](rx, entry[1], msg, now, last_raw.get(fid),
+                                   last_t.get(fid, now))
+                except Exception:
+                    raw = None
+            if raw is None:
+                changed += self.feed_reference(msg, now)
+                continue
+            self._judging = (now, signals[0])
+            self._judged = raw
+            apply(fid, raw, signals[1], now)
+            changed += 1
+        return changed
 
     def feed_reference(self, msg: can.Message, now: float | None = None) -> bool:
         """``feed`` through the receiver's ``feed`` with the limits as its veto (readable;

@@ -95,7 +95,7 @@ class BusLogWriter(can.BLFWriter):
         super().__init__(file, *args, **kwargs)
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="blf") if background else None
         self._pending: list[Future] = []
-        self._burst_templates: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._burst_templates: dict[tuple, tuple[np.ndarray, ...]] = {}
 
     def _flush(self) -> None:
         if self._pool is None:
@@ -184,14 +184,14 @@ class BusLogWriter(can.BLFWriter):
             entry = self._burst_template(burst.ids, burst.dlcs)
             if len(self._burst_templates) < _BURST_TEMPLATES_MAX:
                 self._burst_templates[key] = entry
-        records, data, mask = entry
+        records, stamps, data, mask = entry
         timestamp = burst.timestamp
         start = self.start_timestamp
         if start is None:
             start = self.start_timestamp = int(timestamp * 1000) / 1000
         self.stop_timestamp = timestamp
         ns = int((timestamp - start) * 1e9)
-        records["timestamp"] = ns if ns > 0 else 0
+        stamps.fill(ns if ns > 0 else 0)
         np.bitwise_and(burst.data, mask, out=data)  # the bytes beyond a DLC are zero
         self._buffer.append(records.tobytes())
         self._buffer_size += n * _BLF_CAN_OBJECT.size
@@ -200,9 +200,10 @@ class BusLogWriter(can.BLFWriter):
             self._flush()  # each container the first max_container_size bytes, as in log
 
     def _burst_template(self, ids: tuple[int, ...], dlcs: tuple[int, ...]
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The BLF objects of frames ``ids`` / ``dlcs`` on this writer's channel, all but
-        timestamp and data filled; its data field; the mask of each frame's bytes."""
+        timestamp and data filled; its timestamp and data fields; the mask of each
+        frame's bytes."""
         n = len(ids)
         records = np.zeros(n, dtype=_BLF_CAN_RECORD)
         records["signature"] = b"LOBJ"
@@ -216,7 +217,7 @@ class BusLogWriter(can.BLFWriter):
         records["arbitration_id"] = ids
         mask = np.where(np.arange(8)[None, :] < np.asarray(dlcs)[:, None], 0xFF, 0
                         ).astype(np.uint8)
-        return records, records["data"], mask
+        return records, records["timestamp"], records["data"], mask
 
     def log_reference(self, msgs: list[can.Message]) -> None:
         """Log frames in order, one ``on_message_received`` each (``log``'s oracle)."""

@@ -142,3 +142,22 @@ def test_steady_genuine_stream_takes_the_one_pass_path() -> None:
     assert len(calls) == 1  # the start-up resync
     assert intake.commands_applied == 49
     assert intake.torque_nm[0] == 49.0 and intake.torque_nm[1] == -4.9
+
+
+@settings(max_examples=120, deadline=None)
+@given(data=st.data())
+def test_feed_all_equals_feed_frame_by_frame(data) -> None:
+    """Bursts of 0-7 frames of every kind, the clock moving between bursts: ``feed_all``
+    leaves the state ``feed`` of each frame leaves, and counts the frames it applied."""
+    clock = Clock()
+    burst, one = CommandIntake(clock=clock), CommandIntake(clock=clock)
+    last: dict[int, tuple[int, int]] = {}
+    counters: dict[int, int] = {}
+    for _ in range(data.draw(st.integers(1, 30), label="bursts")):
+        clock.t += data.draw(st.sampled_from([0.0, 0.005, 0.01, 0.01, 0.02, 0.06]))
+        msgs = [_frame(data.draw, data.draw(st.sampled_from(KINDS)), last, counters)
+                for _ in range(data.draw(st.integers(0, 7)))]
+        changed = sum(one.feed(_copy(m)) for m in msgs)
+        assert burst.feed_all([_copy(m) for m in msgs]) == changed
+        assert _state(burst) == _state(one)
+        assert burst._judged == one._judged
