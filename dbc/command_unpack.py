@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from functools import cache
 
 import can
+import numpy as np
 
+from dbc import limits
 from dbc._codegen import _raw_source, compile_source
 from dbc.spec import COMMAND_FRAME_IDS, _spec_by_id, command_specs
 
@@ -75,3 +78,34 @@ def command_raw(msg: can.Message) -> dict[str, int] | None:
         return raw
     except Exception:
         return None
+
+
+def _applier_source(frame_id: int) -> str:
+    """Python source of ``dbc.limits.apply_command_values`` for one command ID: each signal's
+    SI value written into its wheel's element, straight-line with the targets in it (the
+    same float operations)."""
+    lines = [f"def apply_{frame_id:x}(values, torque_nm, steer_rad):"]
+    for i, (is_torque, wheel) in enumerate(limits.command_targets(command_signal_names(frame_id))):
+        if is_torque:
+            lines.append(f"    torque_nm[{wheel}] = values[{i}] * TORQUE_LSB_NM")
+        else:
+            lines.append(f"    steer_rad[{wheel}] = _radians(values[{i}] * STEER_LSB_DEG)")
+    return "\n".join(lines) + "\n"
+
+
+ValueApplier = Callable[[tuple[int, ...], np.ndarray, np.ndarray], None]
+
+
+@cache
+def command_applier(frame_id: int) -> ValueApplier:
+    """``limits.apply_command_values(values, command_targets(names), torque_nm, steer_rad)``
+    for command ID ``frame_id``'s raw values (``command_values`` order), compiled (tested
+    equal; KeyError for another ID)."""
+    if frame_id not in COMMAND_FRAME_IDS:
+        raise KeyError(frame_id)
+    namespace: dict = {}
+    scope = {"TORQUE_LSB_NM": limits.TORQUE_LSB_NM, "STEER_LSB_DEG": limits.STEER_LSB_DEG,
+             "_radians": math.radians}
+    exec(compile(_applier_source(frame_id), f"<dbc.command_unpack apply_{frame_id:x}>",
+                 "exec"), scope, namespace)
+    return namespace[f"apply_{frame_id:x}"]

@@ -18,6 +18,7 @@ import dbc
 from dbc import limits
 from dbc.burst import FrameBurst
 from dbc.codec import command_specs, compile_source, frame_lines, status_specs
+from dbc.command_unpack import command_applier
 from dbc.e2e import COUNTER_MODULO
 from dbc.types import Commands, EcuStatus, Sensors
 from ecu.calibration import Calibration
@@ -171,6 +172,7 @@ class EcuCore:
         self._command_targets = {
             fid: limits.command_targets(dbc.command_signal_names(fid)) for fid in self._command_ids
         }
+        self._command_appliers = {fid: command_applier(fid) for fid in self._command_ids}
         self.modes = ModeMachine(mode_config)
         self.counters = EcuCounters()
         self._last_step_us = 0.0
@@ -317,10 +319,10 @@ class EcuCore:
         note = self.feedback.note_sent
         for frame in frames:
             note(frame)
-        targets = self._command_targets
+        appliers = self._command_appliers  # limits.apply_command_values per ID, compiled
         torque, steer = self._sent_torque_nm, self._sent_steer_rad
         for fid, values in self.monitor.allowed_values:
-            limits.apply_command_values(values, targets[fid], torque, steer)
+            appliers[fid](values, torque, steer)
 
     def _note_sent_reference(self, frames: list[can.Message]) -> None:
         """``_note_sent`` decoding each frame again (readable; tested equal)."""

@@ -26,6 +26,7 @@ import numpy as np
 import dbc
 from dbc import limits
 from dbc.codec import command_values
+from dbc.command_unpack import command_applier
 
 
 class CommandIntake:
@@ -46,6 +47,8 @@ class CommandIntake:
             for fid in dbc.COMMAND_FRAME_IDS
         }
         self._last_t: dict[int, float] = {}
+        # per command ID: limits.apply_command_values of its targets, compiled
+        self._appliers = {fid: command_applier(fid) for fid in dbc.COMMAND_FRAME_IDS}
         self._judging: tuple[float, tuple[tuple[int, int], ...]] = (0.0, ())
         self._judged: tuple[int, ...] = ()
         self.torque_nm = np.zeros(4)  # demands as last accepted, per wheel
@@ -141,7 +144,7 @@ class CommandIntake:
         rate reference of its ID; the command timeout starts again."""
         self._last_raw[fid] = raw
         self._last_t[fid] = now
-        limits.apply_command_values(raw, targets, self.torque_nm, self.steer_rad)
+        self._appliers[fid](raw, self.torque_nm, self.steer_rad)  # apply_command_values
         self.last_valid_s = now
         self.failsafe = False
         self.commands_applied += 1

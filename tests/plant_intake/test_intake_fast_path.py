@@ -155,8 +155,13 @@ def test_feed_all_equals_feed_frame_by_frame(data) -> None:
     counters: dict[int, int] = {}
     for _ in range(data.draw(st.integers(1, 30), label="bursts")):
         clock.t += data.draw(st.sampled_from([0.0, 0.005, 0.01, 0.01, 0.02, 0.06]))
-        msgs = [_frame(data.draw, data.draw(st.sampled_from(KINDS)), last, counters)
-                for _ in range(data.draw(st.integers(0, 7)))]
+        msgs = []
+        for _ in range(data.draw(st.integers(0, 7))):
+            try:
+                msgs.append(_frame(data.draw, data.draw(st.sampled_from(KINDS)), last,
+                                   counters))
+            except OverflowError:  # a walk beyond the signal's bits: no such frame
+                continue
         changed = sum(one.feed(_copy(m)) for m in msgs)
         assert burst.feed_all([_copy(m) for m in msgs]) == changed
         assert _state(burst) == _state(one)
