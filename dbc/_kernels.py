@@ -118,35 +118,38 @@ MAX_STANDARD_ID = 0x7FF  # id_kind covers the 11-bit IDs
 
 
 @njit(cache=True)
-def decode_rows(ids: np.ndarray, dlcs: np.ndarray, rows: np.ndarray, id_kind: np.ndarray,
-                sig_i: np.ndarray, sig_f: np.ndarray, msg: np.ndarray, crc_step: np.ndarray,
-                crc_xor_out: int, counter_invalid: int, rad_per_deg: float,
-                kinds: np.ndarray, status: np.ndarray, counters: np.ndarray,
-                values: np.ndarray) -> None:
+def decode_rows(meta: np.ndarray, rows: np.ndarray, id_kind: np.ndarray, sig_i: np.ndarray,
+                sig_f: np.ndarray, msg: np.ndarray, crc_step: np.ndarray, params: np.ndarray,
+                rad_per_deg: float, out: np.ndarray, values: np.ndarray) -> None:
     """``decode_frames`` over a burst of standard-ID data frames as rows (frame ``j``: ID
-    ``ids[j]``, its bytes ``rows[j, :dlcs[j]]``), with the receiver's checks before
-    decoding: an ID outside ``id_kind`` or marked ID_UNKNOWN is ROW_UNKNOWN_ID, one marked
-    ID_NOT_MINE (the other direction's) ROW_NOT_MINE, a DLC other than the message's length
-    ROW_LENGTH; every other frame is message ``kinds[j] = id_kind[ids[j]]``, decoded as
-    ``decode_frames`` decodes it (``kinds[j]`` is -1 for the frames not decoded)."""
+    ``meta[0, j]``, DLC ``meta[1, j]``, its bytes ``rows[j, :DLC]``), with the receiver's
+    checks before decoding: an ID outside ``id_kind`` or marked ID_UNKNOWN is
+    ROW_UNKNOWN_ID, one marked ID_NOT_MINE (the other direction's) ROW_NOT_MINE, a DLC other
+    than the message's length ROW_LENGTH; every other frame is message
+    ``id_kind[ID]``, decoded as ``decode_frames`` decodes it. ``params``: the CRC's
+    xor-out and the invalid counter value. Out per frame ``j``: ``out[0, j]`` its message
+    (-1: not decoded), ``out[1, j]`` its verdict, ``out[2, j]`` its counter, ``values[j]``
+    its values."""
     flat = rows.reshape(-1)
     width = rows.shape[1]
-    for j in range(ids.size):
-        fid = ids[j]
-        kinds[j] = -1
+    crc_xor_out = params[0]
+    counter_invalid = params[1]
+    for j in range(meta.shape[1]):
+        fid = meta[0, j]
+        out[0, j] = -1
         k = id_kind[fid] if 0 <= fid < id_kind.size else ID_UNKNOWN
         if k == ID_NOT_MINE:
-            status[j] = ROW_NOT_MINE
+            out[1, j] = ROW_NOT_MINE
             continue
         if k < 0:
-            status[j] = ROW_UNKNOWN_ID
+            out[1, j] = ROW_UNKNOWN_ID
             continue
-        if dlcs[j] != msg[k, MSG_LENGTH]:
-            status[j] = ROW_LENGTH
+        if meta[1, j] != msg[k, MSG_LENGTH]:
+            out[1, j] = ROW_LENGTH
             continue
-        kinds[j] = k
-        status[j] = _decode_one(flat, width * j, j, k, sig_i, sig_f, msg, crc_step,
-                                crc_xor_out, counter_invalid, rad_per_deg, counters, values)
+        out[0, j] = k
+        out[1, j] = _decode_one(flat, width * j, j, k, sig_i, sig_f, msg, crc_step,
+                                crc_xor_out, counter_invalid, rad_per_deg, out[2], values)
 
 
 @njit(cache=True)

@@ -140,7 +140,8 @@ class _BurstDecoder:
             if 0 <= fid <= K.MAX_STANDARD_ID:
                 self._id_kind[fid] = k
         self._rows_kernel = K.decode_rows
-        self._row_arrays: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self._rows_params = np.array((int(CRC_XOR_OUT), COUNTER_INVALID), dtype=np.int64)
+        self._row_meta: dict[tuple, np.ndarray] = {}
 
     @classmethod
     def for_specs(cls, specs: tuple[FrameSpec, ...], by_id: dict) -> _BurstDecoder | None:
@@ -156,6 +157,8 @@ class _BurstDecoder:
         self._counters = np.zeros(n, dtype=np.int64)
         self._values = np.zeros((n, self._width), dtype=np.float64)
         self._kinds = np.zeros(n, dtype=np.int64)
+        # decode_rows' output: per frame its message, verdict and counter
+        self._rows_out = np.zeros((3, n), dtype=np.int64)
 
     def decode(self, datas: list, kinds: list[int]) -> tuple[list, list, list]:
         """Verdicts, counters and value rows of the frames (``kinds[j]`` < 0: not decoded;
@@ -177,20 +180,19 @@ class _BurstDecoder:
         """Verdicts (``dbc._kernels.decode_rows``'), counters, value rows and message
         indices of a burst's frames, as Python lists."""
         n = len(burst.ids)
-        if n > self._kinds.size:
+        if n > self._rows_out.shape[1]:
             self._alloc(2 * n)
         key = (burst.ids, burst.dlcs)
-        arrays = self._row_arrays.get(key)
-        if arrays is None:
-            arrays = (np.array(burst.ids, dtype=np.int64), np.array(burst.dlcs, dtype=np.int64))
-            if len(self._row_arrays) < _ROW_LAYOUTS_MAX:
-                self._row_arrays[key] = arrays
-        kinds, status = self._kinds[:n], self._status[:n]
-        counters, values = self._counters[:n], self._values[:n]
-        self._rows_kernel(arrays[0], arrays[1], burst.data, self._id_kind, self._sig_i,
-                          self._sig_f, self._msg, self._crc_step, int(CRC_XOR_OUT),
-                          COUNTER_INVALID, _RAD_PER_DEG, kinds, status, counters, values)
-        return status.tolist(), counters.tolist(), values.tolist(), kinds.tolist()
+        meta = self._row_meta.get(key)
+        if meta is None:
+            meta = np.array((burst.ids, burst.dlcs), dtype=np.int64).reshape(2, n)
+            if len(self._row_meta) < _ROW_LAYOUTS_MAX:
+                self._row_meta[key] = meta
+        out, values = self._rows_out, self._values  # whole (contiguous): n columns used
+        self._rows_kernel(meta, burst.data, self._id_kind, self._sig_i, self._sig_f, self._msg,
+                          self._crc_step, self._rows_params, _RAD_PER_DEG, out, values)
+        kinds, status, counters = out[:, :n].tolist()
+        return status, counters, values[:n].tolist(), kinds
 
 
 _ROW_LAYOUTS_MAX = 64  # distinct (IDs, DLCs) burst layouts whose arrays a decoder keeps
