@@ -1,7 +1,12 @@
 """Lockstep SIL: the same ECU core, plant, codec, E2E and monitor on virtual time.
 
-Frames pass through python-can's ``virtual`` bus inside one process, stamped with
-virtual time, so a run is deterministic and much faster than real time. The timing
+Frames are stamped with virtual time, so a run is deterministic and much faster than real
+time. Without frame faults a period's sensor frames pass as one ``dbc.burst.FrameBurst``
+(IDs, DLCs, a matrix of bytes) from the plant's encoder to the ECU's receiver and the bus
+log, and the ECU's frames to the plant's intake and the log as its monitor passed them;
+with frame faults or a foreign node every frame is a ``can.Message`` on python-can's
+``virtual`` bus inside the process, through the fault wrappers (the same frames and
+records either way; tested byte for byte). The timing
 mirrors the real-time rig: the plant publishes its sensor frames at t_k, the ECU runs
 ``ecu_offset_s`` later (as the real ECU phases its schedule after the sensor burst),
 and its commands take effect ``command_delay_s`` after t_k (the real plant applies
