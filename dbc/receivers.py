@@ -189,7 +189,10 @@ class _BurstDecoder:
             if len(self._row_meta) < _ROW_LAYOUTS_MAX:
                 self._row_meta[key] = meta
         out, values = self._rows_out, self._values  # whole (contiguous): n columns used
-        self._rows_kernel(meta, burst.data, self._id_kind, self._sig_i, self._sig_f, self._msg,
+        rows = burst.data
+        if not rows.flags.c_contiguous:  # a view of someone's matrix: its rows as one block
+            rows = np.ascontiguousarray(rows)
+        self._rows_kernel(meta, rows, self._id_kind, self._sig_i, self._sig_f, self._msg,
                           self._crc_step, self._rows_params, _RAD_PER_DEG, out, values)
         kinds, status, counters = out[:, :n].tolist()
         return status, counters, values[:n].tolist(), kinds

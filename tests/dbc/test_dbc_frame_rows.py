@@ -200,3 +200,20 @@ def test_row_verdict_codes_agree() -> None:
     assert (receivers._ROW_UNKNOWN_ID, receivers._ROW_NOT_MINE, receivers._ROW_LENGTH) == (
         K.ROW_UNKNOWN_ID, K.ROW_NOT_MINE, K.ROW_LENGTH)
     assert K.MAX_STANDARD_ID == dbc.burst.MAX_STANDARD_ID
+
+
+def test_feed_frames_of_rows_that_are_a_view() -> None:
+    """A burst whose byte matrix is a non-contiguous view (every other row of a bigger
+    one) is read as its rows."""
+    enc = dbc.SensorEncoder()
+    a, b = dbc.SensorReceiver(clock=lambda: 0.0), dbc.SensorReceiver(clock=lambda: 0.0)
+    for k in range(3):
+        dense = FrameBurst.from_messages(enc.encode(Sensors(vx_mps=20.0), force_all=True))
+        big = np.zeros((2 * len(dense), 8), dtype=np.uint8)
+        big[::2] = dense.data
+        view = FrameBurst(dense.ids, dense.dlcs, big[::2])
+        assert not view.data.flags.c_contiguous
+        a.feed_frames(dense, 0.01 * k)
+        b.feed_frames(view, 0.01 * k)
+        assert _state(a) == _state(b)
+    assert a.accepted == 2 * len(dense)
