@@ -225,8 +225,9 @@ def run_lockstep(
     Faults (``cfg.faults``, parsed into a ``FaultPlan``) act as in the real-time rig: each
     side's bus is wrapped with its frame faults (``faults.wrap_bus``), a foreign node sends
     on its own bus, ECU overruns come from ``faults.overrun_hook`` and a killed node stops
-    sending and receiving (the car keeps rolling). ``bus.blf`` is written by a logger node on the
-    same virtual channel, so it holds what was on the wire. ``stop`` (checked once per
+    sending and receiving (the car keeps rolling). ``bus.blf`` holds what was on the wire:
+    written by a logger node on the same virtual channel, or on the array path from the
+    bursts and frames as they pass. ``stop`` (checked once per
     cycle) ends the run early with the records so far (an interrupt).
 
     ``bursts``: how frames pass between the nodes. Without frame faults and foreign node
