@@ -186,3 +186,103 @@ def _decode_one(data: np.ndarray, base: int, j: int, k: int, sig_i: np.ndarray,
         values[j, s - begin] = v
     counters[j] = c
     return DECODED
+
+
+# columns of the receive state (``receive_rows``, ``stale_rows``): integers and times
+ST_COUNTER, ST_HAS_COUNTER, ST_HAS_T_REF, ST_HAS_T_LAST, ST_STALE_COUNTED, ST_HAS_VALUES = (
+    range(6))
+ST_T_REF, ST_T_LAST, ST_TIMEOUT = range(3)
+ROW_RESYNC = 8  # receive_rows: the frame only set the counter reference
+# receive_rows' params
+P_CRC_XOR_OUT, P_COUNTER_INVALID, P_COUNTER_MODULO, P_MAX_COUNTER_DELTA = range(4)
+
+
+@njit(cache=True)
+def receive_rows(meta: np.ndarray, rows: np.ndarray, id_kind: np.ndarray, sig_i: np.ndarray,
+                 sig_f: np.ndarray, msg: np.ndarray, crc_step: np.ndarray, params: np.ndarray,
+                 t: float, rad_per_deg: float, st_i: np.ndarray, st_f: np.ndarray,
+                 st_v: np.ndarray, out: np.ndarray, scratch: np.ndarray) -> int:
+    """``decode_rows`` and then, per decoded frame at time ``t``, the receiver's rule for a
+    frame that passed E2E and range (``dbc.receivers._Receiver._take`` without a veto) on
+    the receive state as arrays (message ``k``'s row of ``st_i``, ``st_f``, ``st_v``):
+    a silence beyond the timeout noticed once (``out[2, j]`` = 1: "stale" counted before
+    the frame's verdict), the resync (``ROW_RESYNC``), the counter step ("counter"), else
+    accepted (``DECODED``, its values into ``st_v[k]``). ``out[0, j]`` the frame's message
+    (-1: not decoded), ``out[1, j]`` its verdict. Returns how many frames were anything
+    but accepted without a silence (0: a nominal burst)."""
+    flat = rows.reshape(-1)
+    width = rows.shape[1]
+    crc_xor_out = params[P_CRC_XOR_OUT]
+    counter_invalid = params[P_COUNTER_INVALID]
+    modulo = params[P_COUNTER_MODULO]
+    max_delta = params[P_MAX_COUNTER_DELTA]
+    events = 0
+    for j in range(meta.shape[1]):
+        fid = meta[0, j]
+        out[0, j] = -1
+        out[2, j] = 0
+        k = id_kind[fid] if 0 <= fid < id_kind.size else ID_UNKNOWN
+        if k == ID_NOT_MINE:
+            out[1, j] = ROW_NOT_MINE
+            events += 1
+            continue
+        if k < 0:
+            out[1, j] = ROW_UNKNOWN_ID
+            events += 1
+            continue
+        if meta[1, j] != msg[k, MSG_LENGTH]:
+            out[1, j] = ROW_LENGTH
+            events += 1
+            continue
+        out[0, j] = k
+        verdict = _decode_one(flat, width * j, j, k, sig_i, sig_f, msg, crc_step, crc_xor_out,
+                              counter_invalid, rad_per_deg, out[3], scratch)
+        if verdict == DECODED:
+            counter = out[3, j]
+            timeout = st_f[k, ST_TIMEOUT]
+            if (st_i[k, ST_HAS_T_LAST] and t - st_f[k, ST_T_LAST] > timeout
+                    and not st_i[k, ST_STALE_COUNTED]):
+                st_i[k, ST_STALE_COUNTED] = 1
+                out[2, j] = 1
+            resync = not st_i[k, ST_HAS_T_REF] or t - st_f[k, ST_T_REF] > timeout
+            if not resync:
+                ref = st_i[k, ST_COUNTER] if st_i[k, ST_HAS_COUNTER] else counter
+                delta = (counter - ref) % modulo
+                if delta == 0 or delta > max_delta:
+                    verdict = REJECT_COUNTER
+            if verdict == DECODED:
+                st_i[k, ST_COUNTER] = counter
+                st_i[k, ST_HAS_COUNTER] = 1
+                st_f[k, ST_T_REF] = t
+                st_i[k, ST_HAS_T_REF] = 1
+                if resync:
+                    verdict = ROW_RESYNC
+                else:
+                    st_f[k, ST_T_LAST] = t
+                    st_i[k, ST_HAS_T_LAST] = 1
+                    for s in range(msg[k, MSG_SIG_END] - msg[k, MSG_SIG_BEGIN]):
+                        st_v[k, s] = scratch[j, s]
+                    st_i[k, ST_HAS_VALUES] = 1
+                    st_i[k, ST_STALE_COUNTED] = 0
+        out[1, j] = verdict
+        if verdict != DECODED or out[2, j]:
+            events += 1
+    return events
+
+
+@njit(cache=True)
+def stale_rows(st_i: np.ndarray, st_f: np.ndarray, t: float, flags: np.ndarray) -> int:
+    """``dbc.receivers._Receiver.stale`` on the receive state as arrays: ``flags[k]`` 1 for
+    a stale message, 2 for one whose silence is counted now (``st_i``'s flag set);
+    returns the number of stale messages."""
+    n = 0
+    for k in range(st_i.shape[0]):
+        flags[k] = 0
+        has = st_i[k, ST_HAS_T_LAST]
+        if not has or t - st_f[k, ST_T_LAST] > st_f[k, ST_TIMEOUT]:
+            n += 1
+            flags[k] = 1
+            if has and not st_i[k, ST_STALE_COUNTED]:
+                st_i[k, ST_STALE_COUNTED] = 1
+                flags[k] = 2
+    return n

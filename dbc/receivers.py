@@ -176,18 +176,23 @@ class _BurstDecoder:
                      int(CRC_XOR_OUT), COUNTER_INVALID, _RAD_PER_DEG, status, counters, values)
         return status.tolist(), counters.tolist(), values.tolist()
 
+    def row_meta(self, burst: FrameBurst) -> np.ndarray:
+        """The burst's IDs and DLCs as a (2, n) array (kept per layout)."""
+        key = (burst.ids, burst.dlcs)
+        meta = self._row_meta.get(key)
+        if meta is None:
+            meta = np.array((burst.ids, burst.dlcs), dtype=np.int64).reshape(2, len(burst.ids))
+            if len(self._row_meta) < _ROW_LAYOUTS_MAX:
+                self._row_meta[key] = meta
+        return meta
+
     def decode_rows(self, burst: FrameBurst) -> tuple[list, list, list, list]:
         """Verdicts (``dbc._kernels.decode_rows``'), counters, value rows and message
         indices of a burst's frames, as Python lists."""
         n = len(burst.ids)
         if n > self._rows_out.shape[1]:
             self._alloc(2 * n)
-        key = (burst.ids, burst.dlcs)
-        meta = self._row_meta.get(key)
-        if meta is None:
-            meta = np.array((burst.ids, burst.dlcs), dtype=np.int64).reshape(2, n)
-            if len(self._row_meta) < _ROW_LAYOUTS_MAX:
-                self._row_meta[key] = meta
+        meta = self.row_meta(burst)
         out, values = self._rows_out, self._values  # whole (contiguous): n columns used
         rows = burst.data
         if not rows.flags.c_contiguous:  # a view of someone's matrix: its rows as one block
@@ -203,6 +208,132 @@ _ROW_LAYOUTS_MAX = 64  # distinct (IDs, DLCs) burst layouts whose arrays a decod
 _ROW_UNKNOWN_ID, _ROW_NOT_MINE, _ROW_LENGTH = 5, 6, 7
 
 
+_ROW_RESYNC = 8  # receive_rows: the frame only set the counter reference (tested equal)
+_ROW_REJECTS = {**_BURST_REJECTS, _ROW_UNKNOWN_ID: "unknown_id", _ROW_LENGTH: "length",
+                _ROW_RESYNC: "resync"}
+
+
+class _RowState:
+    """One direction's receive state as arrays (``dbc._kernels.receive_rows``): per
+    message its counter reference, times, stale flag and values, with what moves them
+    to and from the receivers' slots."""
+
+    def __init__(self, specs: tuple[FrameSpec, ...], dec: _BurstDecoder) -> None:
+        from dbc import _kernels as K  # noqa: N812
+
+        n = len(specs)
+        self._dec = dec
+        self._n_signals = dec.n_signals
+        self.st_i = np.zeros((n, 6), dtype=np.int64)
+        self.st_f = np.zeros((n, 3), dtype=np.float64)
+        self.st_f[:, K.ST_TIMEOUT] = [s.timeout_s for s in specs]
+        self.st_v = np.zeros((n, dec._width), dtype=np.float64)
+        self._params = np.array((int(CRC_XOR_OUT), COUNTER_INVALID, COUNTER_MODULO,
+                                 MAX_COUNTER_DELTA), dtype=np.int64)
+        self._out = np.zeros((4, 16), dtype=np.int64)
+        self._scratch = np.zeros((16, dec._width), dtype=np.float64)
+        self._flags = np.zeros(n, dtype=np.int64)
+        self._names = tuple(s.name for s in specs)
+        self._kernel = K.receive_rows
+        self._stale_kernel = K.stale_rows
+        self._all_seen = False
+
+    def from_slots(self, slots: tuple[_Slot, ...]) -> None:
+        """Take the slots' state."""
+        from dbc import _kernels as K  # noqa: N812
+
+        st_i, st_f, st_v = self.st_i, self.st_f, self.st_v
+        for k, slot in enumerate(slots):
+            st_i[k, K.ST_HAS_COUNTER] = slot.counter is not None
+            st_i[k, K.ST_COUNTER] = slot.counter if slot.counter is not None else 0
+            st_i[k, K.ST_HAS_T_REF] = slot.t_ref is not None
+            st_f[k, K.ST_T_REF] = slot.t_ref if slot.t_ref is not None else 0.0
+            st_i[k, K.ST_HAS_T_LAST] = slot.t_last is not None
+            st_f[k, K.ST_T_LAST] = slot.t_last if slot.t_last is not None else 0.0
+            st_i[k, K.ST_STALE_COUNTED] = slot.stale_counted
+            st_i[k, K.ST_HAS_VALUES] = slot.values is not None
+            if slot.values is not None:
+                st_v[k, : len(slot.values)] = slot.values
+        self._all_seen = bool(st_i[:, K.ST_HAS_VALUES].all())
+
+    def to_slots(self, slots: tuple[_Slot, ...]) -> None:
+        """Give the slots this state."""
+        from dbc import _kernels as K  # noqa: N812
+
+        st_i, st_f, st_v = self.st_i.tolist(), self.st_f.tolist(), self.st_v.tolist()
+        for k, slot in enumerate(slots):
+            i, f = st_i[k], st_f[k]
+            slot.counter = i[K.ST_COUNTER] if i[K.ST_HAS_COUNTER] else None
+            slot.t_ref = f[K.ST_T_REF] if i[K.ST_HAS_T_REF] else None
+            slot.t_last = f[K.ST_T_LAST] if i[K.ST_HAS_T_LAST] else None
+            slot.stale_counted = bool(i[K.ST_STALE_COUNTED])
+            slot.values = (tuple(st_v[k][: self._n_signals[k]]) if i[K.ST_HAS_VALUES]
+                           else None)
+
+    def receive(self, burst: FrameBurst, t: float) -> tuple[int, int]:
+        """The burst's frames at ``t`` through ``receive_rows``: (events, frames)."""
+        dec = self._dec
+        n = len(burst.ids)
+        if n > self._out.shape[1]:
+            self._out = np.zeros((4, 2 * n), dtype=np.int64)
+            self._scratch = np.zeros((2 * n, dec._width), dtype=np.float64)
+        meta = dec.row_meta(burst)
+        rows = burst.data
+        if not rows.flags.c_contiguous:
+            rows = np.ascontiguousarray(rows)
+        events = self._kernel(meta, rows, dec._id_kind, dec._sig_i, dec._sig_f, dec._msg,
+                              dec._crc_step, self._params, t, _RAD_PER_DEG, self.st_i,
+                              self.st_f, self.st_v, self._out, self._scratch)
+        return events, n
+
+    def verdicts(self, n: int) -> tuple[list[int], list[int]]:
+        """The last ``receive``'s verdict and stale flag per frame."""
+        out = self._out[:, :n].tolist()
+        return out[1], out[2]
+
+    def value(self, build: Callable) -> Any:
+        """The value ``build`` assembles from every message's values; None until all seen."""
+        if not self._all_seen:
+            from dbc import _kernels as K  # noqa: N812
+
+            self._all_seen = bool(self.st_i[:, K.ST_HAS_VALUES].all())
+            if not self._all_seen:
+                return None
+        return build(self.st_v.tolist())
+
+    def stale(self, t: float, rx: _Receiver) -> list[str]:
+        """``stale`` on this state; counts the silences noticed now in ``rx``."""
+        if not self._stale_kernel(self.st_i, self.st_f, float(t), self._flags):
+            return []
+        out = []
+        for name, flag in zip(self._names, self._flags.tolist(), strict=True):
+            if flag:
+                out.append(name)
+                if flag == 2:
+                    rx.rejects["stale"] = rx.rejects.get("stale", 0) + 1
+        return out
+
+
+def _rows_builder_source(specs: tuple[FrameSpec, ...], cls: str) -> str:
+    """Python source of ``build_rows_<cls>(rows)``: ``_builder_source``'s function from
+    the value rows of ``specs`` (row k: message k's values, in signal order), every
+    message seen."""
+    lines = [f"def build_rows_{cls}(rows):"]
+    scalars: dict[str, str] = {}
+    arrays: dict[str, list[str]] = {}
+    for k, spec in enumerate(specs):
+        lines.append(f"    m{k} = rows[{k}]")
+        for i, sig in enumerate(spec.signals):
+            if sig.index is None:
+                scalars[sig.field] = f"m{k}[{i}]"
+            else:
+                arrays.setdefault(sig.field, ["0.0"] * 4)[sig.index] = f"m{k}[{i}]"
+    args = [f"{f}={v}" for f, v in scalars.items()]
+    args += [f"{f}=np.array(({', '.join(v)}), dtype=np.float64)" for f, v in arrays.items()]
+    lines.append(f"    return {cls}({', '.join(args)})")
+    return "\n".join(lines) + "\n"
+
+
 class _Receiver:
     """Checks and keeps the latest valid value of every message of one direction."""
 
@@ -213,15 +344,33 @@ class _Receiver:
         self._specs = tuple(s for k in self._kinds for s in _specs(k))
         self._by_id = {s.frame_id: (s, _Slot(), _frame_decoder(s.name)) for s in self._specs}
         self._slots = {s.name: self._by_id[s.frame_id][1] for s in self._specs}
-        self._slot_list = tuple(self._slots[s.name] for s in self._specs)
+        self._slot_tuple = tuple(self._slots[s.name] for s in self._specs)
         # (name, slot, timeout) per message, in DBC order: what stale() walks each cycle
         self._freshness = tuple((s.name, self._slots[s.name], s.timeout_s) for s in self._specs)
         self._known = _spec_by_id()
         self._burst: _BurstDecoder | None = None  # built on the first feed_burst
         self._burst_built = False
+        # the receive state as arrays (feed_frames); while ``_rows_live`` they hold it
+        # and the slots are behind: every reader of the slots calls ``_sync_slots`` first
+        self._rows: _RowState | None = None
+        self._rows_live = False
         self.rejects: dict[str, int] = {}
         self.ignored = 0
         self.accepted = 0
+
+    @property
+    def _slot_list(self) -> tuple[_Slot, ...]:
+        """The receive slots in DBC order (brought up to date)."""
+        if self._rows_live:
+            self._sync_slots()
+        return self._slot_tuple
+
+    def _sync_slots(self) -> None:
+        """The array state back into the slots, which hold it again."""
+        rows = self._rows
+        if self._rows_live and rows is not None:
+            rows.to_slots(self._slot_tuple)
+        self._rows_live = False
 
     def _reject(self, reason: str) -> RxResult:
         self.rejects[reason] = self.rejects.get(reason, 0) + 1
@@ -240,6 +389,8 @@ class _Receiver:
         reason it returns rejects the frame with that reason and leaves the receiver as
         it was (not counted in ``rejects``: the caller counts its own reasons).
         """
+        if self._rows_live:
+            self._sync_slots()
         try:
             return self._feed(msg, now, veto)
         except Exception:  # hostile input must never escape as an exception
@@ -328,6 +479,8 @@ class _Receiver:
         """``feed`` each frame of ``msgs`` in order (no veto), the E2E checks and decoding
         of the whole burst in one compiled call: the same verdicts, counts (in the same
         order) and state as frame by frame (tested equal). Never raises."""
+        if self._rows_live:
+            self._sync_slots()
         if not self._burst_built:
             self._burst = _BurstDecoder.for_specs(self._specs, self._by_id)
             self._burst_built = True
@@ -416,65 +569,53 @@ class _Receiver:
         self.accepted += accepted
 
     def feed_frames(self, burst: FrameBurst, now: float | None = None) -> None:
-        """``feed_burst`` of ``burst.messages()`` from the burst's rows: the checks before
-        decoding (ID, length), E2E and decoding of every frame in one compiled call, then
-        the same verdicts, counts (in the same order) and state (tested equal). Never
-        raises."""
+        """``feed`` of each frame of ``burst.messages()`` (no veto) from the burst's rows, at
+        one clock reading (``now``, None: the clock's, read once: the frames arrive
+        together): the checks before decoding (ID, DLC), E2E, decoding and the counter,
+        freshness and resync rules of every frame in one compiled call on the receive
+        state as arrays, which then hold it (the slots are brought up to date by whatever
+        reads them next). The same verdicts, counts (in the same order) and state as frame
+        by frame (tested equal). Never raises."""
         if not self._burst_built:
             self._burst = _BurstDecoder.for_specs(self._specs, self._by_id)
             self._burst_built = True
         burst_dec = self._burst
+        t = self._clock() if now is None else now
         if burst_dec is None or burst.data.shape[1:] != (8,):
-            self.feed_burst(burst.messages(), now)
+            self.feed_burst(burst.messages(), t)
             return
+        rows = self._rows
+        if rows is None:
+            rows = self._rows = _RowState(self._specs, burst_dec)
+        if not self._rows_live:
+            rows.from_slots(self._slot_tuple)
+            self._rows_live = True
         try:
-            status, counters, values, kinds = burst_dec.decode_rows(burst)
+            events, n = rows.receive(burst, float(t))
         except Exception:  # rows the kernel cannot read: frame by frame finds the reasons
-            self.feed_burst(burst.messages(), now)
+            self.feed_burst(burst.messages(), t)
             return
-        per_kind = burst_dec.per_kind
-        take = self._take
-        clock = self._clock
+        if not events:
+            self.accepted += n
+            return
+        status, stale = rows.verdicts(n)
         accepted = 0
         for j, verdict in enumerate(status):
-            try:
-                if verdict == _DECODED:
-                    entry, slot, timeout_s, n_signals = per_kind[kinds[j]]
-                    counter = counters[j]
-                    vals = tuple(values[j][:n_signals])
-                    t = clock() if now is None else now
-                    # the frame _take accepts taken here, any other through _take (as in
-                    # feed_burst)
-                    t_ref = slot.t_ref
-                    t_last = slot.t_last
-                    ref = slot.counter
-                    if (t_ref is not None and ref is not None and t - t_ref <= timeout_s
-                            and (t_last is None or slot.stale_counted
-                                 or t - t_last <= timeout_s)
-                            and 0 < (counter - ref) % COUNTER_MODULO <= MAX_COUNTER_DELTA):
-                        slot.counter = counter
-                        slot.t_ref = t
-                        slot.t_last = t
-                        slot.values = vals
-                        slot.stale_counted = False
-                        accepted += 1
-                    else:
-                        take(None, entry, counter, vals, t, None)
-                elif verdict == _ROW_NOT_MINE:
-                    self._not_taken("not_mine")
-                elif verdict == _ROW_UNKNOWN_ID:
-                    self._reject("unknown_id")
-                elif verdict == _ROW_LENGTH:
-                    self._reject("length")
-                else:
-                    self._reject(_BURST_REJECTS[verdict])
-            except Exception:
-                self._reject("malformed")
+            if stale[j]:
+                self._reject("stale")
+            if verdict == _DECODED:
+                accepted += 1
+            elif verdict == _ROW_NOT_MINE:
+                self.ignored += 1
+            else:
+                self._reject(_ROW_REJECTS[verdict])
         self.accepted += accepted
 
     def stale(self, now: float | None = None) -> list[str]:
         """Names of messages with no valid frame within their timeout (or never)."""
         t = self._clock() if now is None else now
+        if self._rows_live and self._rows is not None:
+            return self._rows.stale(t, self)
         out = []
         for name, slot, timeout_s in self._freshness:
             t_last = slot.t_last
@@ -487,13 +628,19 @@ class _Receiver:
 
     def last_rx_time(self, name: str) -> float | None:
         """Clock time of the last accepted frame of message ``name`` (None if never)."""
+        if self._rows_live:
+            self._sync_slots()
         return self._slots[name].t_last
 
     def raw_values(self, name: str) -> tuple[float, ...] | None:
         """Latest valid decoded values of one message, in signal order (SI units)."""
+        if self._rows_live:
+            self._sync_slots()
         return self._slots[name].values
 
     def _fields(self) -> dict[str, Any] | None:
+        if self._rows_live:
+            self._sync_slots()
         out: dict[str, Any] = {}
         for s in self._specs:
             vals = self._slots[s.name].values
@@ -518,9 +665,13 @@ class SensorReceiver(_Receiver):
     def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
         super().__init__(clock)
         self._build = compile_source(_builder_source(self._specs, "Sensors"), "build_Sensors")
+        self._build_rows = compile_source(_rows_builder_source(self._specs, "Sensors"),
+                                          "build_rows_Sensors")
 
     def value(self) -> Sensors | None:
         """Sensors from the latest valid frame of every message; None until all seen."""
+        if self._rows_live and self._rows is not None:
+            return self._rows.value(self._build_rows)
         return self._build(self._slot_list)
 
 
@@ -547,6 +698,8 @@ class CommandReceiver(_Receiver):
         which finds and counts the reason. A standard data frame (bytes or bytearray) of
         a command ID and its length, E2E and range valid, no silence to count, no resync
         due, a valid counter step, within the limits: the frames ``feed`` accepts."""
+        if self._rows_live:
+            self._sync_slots()
         entry = self._accepting.get(msg.arbitration_id)
         if entry is None:
             return None

@@ -205,7 +205,6 @@ class EcuCore:
         for frame in frames:
             receiver.feed(frame)
         dbc.SensorReceiver(clock=self.clock).feed_burst(frames)
-        dbc.SensorReceiver(clock=self.clock).feed_frames(FrameBurst.from_messages(frames))
         receiver.value()
         monitor = CommandFeedbackMonitor(self.feedback.config)
         monitor.note_commands(np.zeros(4), np.zeros(4))

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, cast
 import can
 from can.interfaces.virtual import VirtualBus
 
+import dbc
 from dbc.burst import FrameBurst
 from dbc.codec import MESSAGE_SLOTS_KNOWN
 from ecu.node import EcuCore
@@ -197,6 +198,18 @@ class VirtualClock:
 
 
 
+def _warm_up_rows(plant: Plant | FmuPlant) -> None:
+    """The array path's compiled receive (rows, staleness, value) on a throw-away
+    receiver: loaded from numba's cache before the first cycle, not in it."""
+    rx = dbc.SensorReceiver(clock=lambda: 0.0)
+    encoder = dbc.SensorEncoder()
+    for k in range(2):
+        burst = FrameBurst.from_messages(encoder.encode(plant.sensors(), force_all=True), 0.0)
+        rx.feed_frames(burst, 0.01 * k)
+        rx.stale(0.01 * k)
+        rx.value()
+
+
 def make_plant(cfg: RunConfig) -> Plant | FmuPlant:
     """The native plant, or the FMU behind the plant's seam when ``cfg.plant_fmu`` is set."""
     params = VehicleParams.load(cfg.vehicle)
@@ -284,6 +297,8 @@ def run_lockstep(
             send(foreign_bus, frame, frame.timestamp)
 
     plant_core.warm_up()  # compiled paths loaded before the first cycle, not in it
+    if direct:
+        _warm_up_rows(plant)
     n_cycles = round(duration_s / period_s)
     # Garbage collection as in the real-time ECU (ecu.rt): the heap built so far (modules,
     # maneuver, solver, JIT kernels) is frozen out of the collector's reach, automatic

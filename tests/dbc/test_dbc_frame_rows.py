@@ -217,3 +217,43 @@ def test_feed_frames_of_rows_that_are_a_view() -> None:
         b.feed_frames(view, 0.01 * k)
         assert _state(a) == _state(b)
     assert a.accepted == 2 * len(dense)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_row_state_held_across_periods_and_handed_back(seed: int) -> None:
+    """The array state kept live over runs of periods (only ``value`` and ``stale`` read
+    in between, as the ECU's cycle does), then read through the slots, then frames fed
+    one by one on the same receiver before rows again: the state of a receiver fed frame
+    by frame throughout."""
+    rng = np.random.default_rng(100 + seed)
+    t = [0.0]
+    one = dbc.SensorReceiver(clock=lambda: t[0])
+    rows = dbc.SensorReceiver(clock=lambda: t[0])
+    enc = dbc.SensorEncoder()
+    for k in range(600):
+        t[0] += 0.01 if rng.random() < 0.97 else float(rng.uniform(0.02, 0.2))
+        burst = enc.encode_vector_burst(sensors_to_vector(_random_sensors(rng)))
+        burst = _hostile_burst(rng, burst, 0.3 if rng.random() < 0.2 else 0.0)
+        burst.timestamp = t[0]
+        frames = burst.messages()
+        for m in frames:
+            one.feed(m)
+        if rng.random() < 0.1:  # the frame path on the row receiver: slots take over
+            for m in frames:
+                rows.feed(m)
+        else:
+            rows.feed_frames(burst)
+        _sensors_equal(rows.value(), one.value())
+        assert rows.stale(t[0]) == one.stale(t[0])
+        assert list(rows.rejects.items()) == list(one.rejects.items())
+        if k % 97 == 0:
+            assert _state(rows) == _state(one)
+            spec = codec.sensor_specs()[k % len(codec.sensor_specs())]
+            assert rows.last_rx_time(spec.name) == one.last_rx_time(spec.name)
+            assert rows.raw_values(spec.name) == one.raw_values(spec.name)
+    assert _state(rows) == _state(one)
+    assert one.accepted > 3000 and {"stale", "resync", "counter", "crc"} <= set(one.rejects)
+
+
+def test_row_resync_code_agrees() -> None:
+    assert receivers._ROW_RESYNC == K.ROW_RESYNC
