@@ -111,45 +111,10 @@ def decode_frames(data: np.ndarray, kinds: np.ndarray, sig_i: np.ndarray, sig_f:
                                 counter_invalid, rad_per_deg, counters, values)
 
 
-# decode_rows' verdicts beyond decode_frames' (the checks before decoding)
+# receive_rows' verdicts beyond decode_frames' (the checks before decoding)
 ROW_UNKNOWN_ID, ROW_NOT_MINE, ROW_LENGTH = 5, 6, 7
 ID_UNKNOWN, ID_NOT_MINE = -1, -2  # id_kind entries of IDs that are not this receiver's
 MAX_STANDARD_ID = 0x7FF  # id_kind covers the 11-bit IDs
-
-
-@njit(cache=True)
-def decode_rows(meta: np.ndarray, rows: np.ndarray, id_kind: np.ndarray, sig_i: np.ndarray,
-                sig_f: np.ndarray, msg: np.ndarray, crc_step: np.ndarray, params: np.ndarray,
-                rad_per_deg: float, out: np.ndarray, values: np.ndarray) -> None:
-    """``decode_frames`` over a burst of standard-ID data frames as rows (frame ``j``: ID
-    ``meta[0, j]``, DLC ``meta[1, j]``, its bytes ``rows[j, :DLC]``), with the receiver's
-    checks before decoding: an ID outside ``id_kind`` or marked ID_UNKNOWN is
-    ROW_UNKNOWN_ID, one marked ID_NOT_MINE (the other direction's) ROW_NOT_MINE, a DLC other
-    than the message's length ROW_LENGTH; every other frame is message
-    ``id_kind[ID]``, decoded as ``decode_frames`` decodes it. ``params``: the CRC's
-    xor-out and the invalid counter value. Out per frame ``j``: ``out[0, j]`` its message
-    (-1: not decoded), ``out[1, j]`` its verdict, ``out[2, j]`` its counter, ``values[j]``
-    its values."""
-    flat = rows.reshape(-1)
-    width = rows.shape[1]
-    crc_xor_out = params[0]
-    counter_invalid = params[1]
-    for j in range(meta.shape[1]):
-        fid = meta[0, j]
-        out[0, j] = -1
-        k = id_kind[fid] if 0 <= fid < id_kind.size else ID_UNKNOWN
-        if k == ID_NOT_MINE:
-            out[1, j] = ROW_NOT_MINE
-            continue
-        if k < 0:
-            out[1, j] = ROW_UNKNOWN_ID
-            continue
-        if meta[1, j] != msg[k, MSG_LENGTH]:
-            out[1, j] = ROW_LENGTH
-            continue
-        out[0, j] = k
-        out[1, j] = _decode_one(flat, width * j, j, k, sig_i, sig_f, msg, crc_step,
-                                crc_xor_out, counter_invalid, rad_per_deg, out[2], values)
 
 
 @njit(cache=True)
@@ -202,7 +167,13 @@ def receive_rows(meta: np.ndarray, rows: np.ndarray, id_kind: np.ndarray, sig_i:
                  sig_f: np.ndarray, msg: np.ndarray, crc_step: np.ndarray, params: np.ndarray,
                  t: float, rad_per_deg: float, st_i: np.ndarray, st_f: np.ndarray,
                  st_v: np.ndarray, out: np.ndarray, scratch: np.ndarray) -> int:
-    """``decode_rows`` and then, per decoded frame at time ``t``, the receiver's rule for a
+    """Over a burst of standard-ID data frames as rows (frame ``j``: ID ``meta[0, j]``, DLC
+    ``meta[1, j]``, its bytes ``rows[j, :DLC]``) the receiver's checks before decoding: an
+    ID outside ``id_kind`` or marked ID_UNKNOWN is ROW_UNKNOWN_ID, one marked ID_NOT_MINE
+    (the other direction's) ROW_NOT_MINE, a DLC other than the message's length
+    ROW_LENGTH; every other frame is message ``id_kind[ID]``, checked and decoded as
+    ``decode_frames`` does it (counter in ``out[3, j]``, values in ``scratch[j]``); then,
+    per decoded frame at time ``t``, the receiver's rule for a
     frame that passed E2E and range (``dbc.receivers._Receiver._take`` without a veto) on
     the receive state as arrays (message ``k``'s row of ``st_i``, ``st_f``, ``st_v``):
     a silence beyond the timeout noticed once (``out[2, j]`` = 1: "stale" counted before

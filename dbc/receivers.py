@@ -131,7 +131,7 @@ class _BurstDecoder:
         self._width = max(self.n_signals, default=0) or 1
         self._alloc(16)
         # per 11-bit ID: its message index, or not this receiver's (the other direction's
-        # IDs apart), for decode_rows
+        # IDs apart), for receive_rows
         self._id_kind = np.full(K.MAX_STANDARD_ID + 1, K.ID_UNKNOWN, dtype=np.int64)
         for fid in _spec_by_id():
             if 0 <= fid <= K.MAX_STANDARD_ID:
@@ -139,8 +139,6 @@ class _BurstDecoder:
         for fid, k in self.index.items():
             if 0 <= fid <= K.MAX_STANDARD_ID:
                 self._id_kind[fid] = k
-        self._rows_kernel = K.decode_rows
-        self._rows_params = np.array((int(CRC_XOR_OUT), COUNTER_INVALID), dtype=np.int64)
         self._row_meta: dict[tuple, np.ndarray] = {}
 
     @classmethod
@@ -157,8 +155,6 @@ class _BurstDecoder:
         self._counters = np.zeros(n, dtype=np.int64)
         self._values = np.zeros((n, self._width), dtype=np.float64)
         self._kinds = np.zeros(n, dtype=np.int64)
-        # decode_rows' output: per frame its message, verdict and counter
-        self._rows_out = np.zeros((3, n), dtype=np.int64)
 
     def decode(self, datas: list, kinds: list[int]) -> tuple[list, list, list]:
         """Verdicts, counters and value rows of the frames (``kinds[j]`` < 0: not decoded;
@@ -186,25 +182,9 @@ class _BurstDecoder:
                 self._row_meta[key] = meta
         return meta
 
-    def decode_rows(self, burst: FrameBurst) -> tuple[list, list, list, list]:
-        """Verdicts (``dbc._kernels.decode_rows``'), counters, value rows and message
-        indices of a burst's frames, as Python lists."""
-        n = len(burst.ids)
-        if n > self._rows_out.shape[1]:
-            self._alloc(2 * n)
-        meta = self.row_meta(burst)
-        out, values = self._rows_out, self._values  # whole (contiguous): n columns used
-        rows = burst.data
-        if not rows.flags.c_contiguous:  # a view of someone's matrix: its rows as one block
-            rows = np.ascontiguousarray(rows)
-        self._rows_kernel(meta, rows, self._id_kind, self._sig_i, self._sig_f, self._msg,
-                          self._crc_step, self._rows_params, _RAD_PER_DEG, out, values)
-        kinds, status, counters = out[:, :n].tolist()
-        return status, counters, values[:n].tolist(), kinds
-
 
 _ROW_LAYOUTS_MAX = 64  # distinct (IDs, DLCs) burst layouts whose arrays a decoder keeps
-# decode_rows' verdicts of the checks before decoding (dbc._kernels.ROW_*; tested equal)
+# receive_rows' verdicts of the checks before decoding (dbc._kernels.ROW_*; tested equal)
 _ROW_UNKNOWN_ID, _ROW_NOT_MINE, _ROW_LENGTH = 5, 6, 7
 
 

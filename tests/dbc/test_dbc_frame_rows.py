@@ -167,11 +167,13 @@ def test_feed_frames_of_an_empty_and_an_all_foreign_burst() -> None:
 
 
 def test_row_kernel_decodes_as_the_generated_decoders() -> None:
-    """Random payloads per message (most with the right CRC): ``decode_rows``' verdict,
-    counter and values are the generated decoder's, bit for bit."""
+    """Random payloads per message (most with the right CRC), each the first frame of a
+    fresh receive state: ``receive_rows``' verdict is the generated decoder's reject, or
+    the resync of a decoded frame with the decoder's counter and values, bit for bit."""
     rng = np.random.default_rng(17)
     specs = codec.sensor_specs()
-    dec = codec._BurstDecoder(specs)
+    rx = dbc.SensorReceiver(clock=lambda: 0.0)
+    dec = codec._BurstDecoder(specs, rx._by_id)
     reasons = {K.REJECT_CRC: "crc", K.REJECT_COUNTER: "counter", K.REJECT_RANGE: "range"}
     for _ in range(2000):
         k = int(rng.integers(0, len(specs)))
@@ -183,16 +185,17 @@ def test_row_kernel_decodes_as_the_generated_decoders() -> None:
             data[0] = dbc.e2e.crc8_from_register(spec.crc_register, data[1:])
         row = np.zeros((1, 8), dtype=np.uint8)
         row[0, : spec.length] = np.frombuffer(bytes(data), dtype=np.uint8)
-        status, counters, values, kinds = dec.decode_rows(
-            FrameBurst((spec.frame_id,), (spec.length,), row))
-        assert kinds == [k]
+        state = receivers._RowState(specs, dec)
+        state.receive(FrameBurst((spec.frame_id,), (spec.length,), row), 0.0)
+        kind, verdict, _, counter = state._out[:, 0].tolist()
+        assert kind == k
         ref = codec._frame_decoder(spec.name)(data)
         if isinstance(ref, str):
-            assert reasons[status[0]] == ref
+            assert reasons[verdict] == ref
         else:
-            assert status[0] == K.DECODED
-            assert counters[0] == ref[0]
-            got = values[0][: len(spec.signals)]
+            assert verdict == K.ROW_RESYNC
+            assert counter == ref[0]
+            got = state._scratch[0, : len(spec.signals)].tolist()
             assert [v.hex() for v in got] == [v.hex() for v in ref[1]]
 
 
