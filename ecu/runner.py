@@ -4,6 +4,11 @@ At each release it drains the receive queue, runs one :class:`EcuCore` cycle and
 the frames on the bus only if they are still inside the cycle's deadline. A late
 cycle sends no commands (its status frame still goes out, flagged by the overrun
 count), and the next release is the next future slot.
+
+Each frame is judged (freshness, counter resync, sensor timeout) at its arrival, the
+bus's receive stamp (:class:`dbc.bus.ArrivalStamps`, the rule the plant uses too), not
+when this process read it: an ECU held up while its sensor frames queued takes them as
+they arrived.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import can
 import numpy as np
 
 import dbc
+from dbc.bus import ArrivalStamps
 from dbc.codec import sensor_specs
 from ecu.cycle_record import CycleStream
 from ecu.node import EcuCore
@@ -175,6 +181,7 @@ class EcuRunner:
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
         cpu_clock: Callable[[], float] = time.thread_time,
+        stamp_clock: Callable[[], float] | None = time.time,
     ) -> None:
         self.core = core
         self.bus = bus
@@ -190,6 +197,8 @@ class EcuRunner:
         self.clock = clock
         self.sleep = sleep
         self.cpu_clock = cpu_clock
+        # frames' arrivals from the bus's receive stamps (stamp_clock: their clock)
+        self.arrivals = ArrivalStamps(clock, stamp_clock)
         self.stats = RunnerStats()
         self.gc = GcPauses()
         self._stop = False
@@ -227,8 +236,8 @@ class EcuRunner:
         return now
 
     def _feed(self, msg: can.Message) -> bool:
-        """Hand a frame to the core; True for a sensor frame."""
-        self.core.feed(msg)
+        """Hand a frame to the core, judged at its arrival; True for a sensor frame."""
+        self.core.feed(msg, self.arrivals.arrival(msg))
         if msg.arbitration_id in self._sensor_ids:
             self._last_sensor_rx = now = self.clock()
             self._last_sensor_stamp = msg.timestamp
@@ -426,6 +435,7 @@ class EcuRunner:
                 "compute_to_sent": _percentiles(s.compute_to_sent_ms),
             },
             "deadline_budget_ms": self.budget_s * 1e3,
+            "arrival_stamp_fallbacks": self.arrivals.fallbacks,
             "gc": self.gc.summary(),
             "overrun_cycles": list(s.overrun_cycles),
         }
