@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import can
 import numpy as np
@@ -28,6 +28,7 @@ import numpy as np
 import dbc
 from dbc import limits
 from dbc.codec import command_values
+from dbc.command_unpack import command_applier
 
 
 class CommandIntake:
@@ -48,6 +49,8 @@ class CommandIntake:
             for fid in dbc.COMMAND_FRAME_IDS
         }
         self._last_t: dict[int, float] = {}
+        # per command ID: limits.apply_command_values of its targets, compiled
+        self._appliers = {fid: command_applier(fid) for fid in dbc.COMMAND_FRAME_IDS}
         self._judging: tuple[float, tuple[tuple[int, int], ...]] = (0.0, ())
         self._judged: tuple[int, ...] = ()
         self.torque_nm = np.zeros(4)  # demands as last accepted, per wheel
@@ -92,6 +95,41 @@ class CommandIntake:
         self._apply(fid, raw, signals[1], now)
         return True
 
+    def feed_all(self, msgs: Sequence[can.Message]) -> int:
+        """``feed`` each frame of ``msgs`` in order, in one call (the look-ups ``feed``
+        makes per frame made once): the same verdicts, counts and demands (tested
+        equal). Returns how many frames changed the demands."""
+        signals_of = self._signals
+        rx = self.receiver
+        accepting = rx._accepting
+        last_raw = self._last_raw
+        last_t = self._last_t
+        clock = self.clock
+        apply = self._apply
+        changed = 0
+        for msg in msgs:
+            fid = msg.arbitration_id
+            signals = signals_of.get(fid)
+            if signals is None:
+                continue
+            now = clock()
+            raw = None
+            entry = accepting.get(fid)
+            if entry is not None:
+                try:
+                    raw = entry[0](rx, entry[1], msg, now, last_raw.get(fid),
+                                   last_t.get(fid, now))
+                except Exception:
+                    raw = None
+            if raw is None:
+                changed += self.feed_reference(msg, now)
+                continue
+            self._judging = (now, signals[0])
+            self._judged = raw
+            apply(fid, raw, signals[1], now)
+            changed += 1
+        return changed
+
     def feed_reference(self, msg: can.Message, now: float | None = None) -> bool:
         """``feed`` through the receiver's ``feed`` with the limits as its veto (readable;
         the oracle of ``feed``). ``now``: the clock's time (None: read it)."""
@@ -111,7 +149,7 @@ class CommandIntake:
         rate reference of its ID; the command timeout starts again."""
         self._last_raw[fid] = raw
         self._last_t[fid] = now
-        limits.apply_command_values(raw, targets, self.torque_nm, self.steer_rad)
+        self._appliers[fid](raw, self.torque_nm, self.steer_rad)  # apply_command_values
         self.last_valid_s = now
         self.failsafe = False
         self.commands_applied += 1
