@@ -29,6 +29,7 @@ from lockstep_probe import add_run_options, headline, run
 
 import ecu.actuation as actuation
 import ecu.actuation._kernel as kernel
+import ecu.allocation.allocator as allocator
 import ecu.calibration as calibration
 import ecu.controller as controller
 from sil.scenario.metrics import chatter_share
@@ -55,6 +56,8 @@ def _instrument() -> None:
                          ("cmd_t", out.commands.torque_nm), ("cmd_s", out.commands.steer_rad)):
             _rec(key, val)
         _rec("slack", _bound_slack(d.polygons, d.f_alloc))
+        if d.polygons is not None:
+            _rec("poly", d.polygons)  # (4, K, 2) vertices in N, flattened
         return out
 
     def logged_commands(self, torque_nm, steer_act_rad, torque_meas, steer_meas,
@@ -116,6 +119,86 @@ def _override(fields: dict[str, float]) -> None:
     calibration.Calibration.load = classmethod(patched)  # type: ignore[method-assign]
 
 
+def _widen_afv_rates(scale: float, steer_scale: float) -> None:
+    """Probe: the AFV's torque rate window (eqs. 27-29) ``scale`` times wider and its
+    steering rate window (eqs. 32-34) ``steer_scale`` times, in both the readable and the
+    compiled path (the kernel reads them from ``_params``)."""
+    from ecu.allocation.afv import AfvConstraint
+
+    init = AfvConstraint.__init__
+
+    def wide(self, cal):  # type: ignore[no-untyped-def]
+        init(self, cal)
+        self.torque_rate_per_s *= scale
+        self.steer_rate_per_s *= steer_scale
+        self._params[5] = self.torque_rate_per_s
+        self._params[7] = self.steer_rate_per_s
+
+    AfvConstraint.__init__ = wide  # type: ignore[method-assign]
+
+
+ARC_STATS = {"periods": 0, "anchored": 0, "overflow": 0}
+
+
+def _anchor_afv_arc(step_rad: float) -> None:
+    """Probe of a time-continuous AFV bound: where two adjacent hull vertices both lie on
+    the friction circle (fully sliding, |u| = 1 in scaled units), add the circle's points at
+    the fixed directions k step_rad between them. Those forces are attainable (the window's
+    sliding stretch between the two samples maps onto that arc), so the constraint means
+    the same; its vertices on the arc no longer slide with the window's sampling. The
+    readable AFV path with the extra points (the hull keeps at most K vertices: a wheel
+    whose hull would exceed K keeps this period's original points)."""
+    from ecu.allocation.afv import AfvConstraint, convex_hull
+    from ecu.allocation.afv_constants import N_POINTS
+    from ecu.tire import brush_forces
+
+    def prepare(self, fz_hat, mu, inputs):  # type: ignore[no-untyped-def]
+        k_lo, k_hi, a_lo, a_hi = self.windows(inputs)
+        self.kappa_range[:, 0], self.kappa_range[:, 1] = k_lo, k_hi
+        self.alpha_range[:, 0], self.alpha_range[:, 1] = a_lo, a_hi
+        kap, alp = self.slip_points(k_lo, k_hi, a_lo, a_hi, mu)
+        ux, uy = brush_forces(kap, alp, 1.0 / mu, mu, self.cs, self.ca)
+        pts = []
+        for w in range(4):
+            base = list(zip(ux[w].tolist(), uy[w].tolist(), strict=True))
+            hull = convex_hull(base)
+            extra = []
+            n = len(hull)
+            for i in range(n if n >= 3 and step_rad > 0.0 else 0):
+                (px, py), (qx, qy) = hull[i], hull[(i + 1) % n]
+                if math.hypot(px, py) < 1.0 - 1e-9 or math.hypot(qx, qy) < 1.0 - 1e-9:
+                    continue
+                t0 = math.atan2(py, px)
+                span = (math.atan2(qy, qx) - t0) % (2.0 * math.pi)  # counter-clockwise
+                if span >= math.pi:
+                    continue
+                j = math.floor(t0 / step_rad) + 1
+                while j * step_rad < t0 + span - 1e-9:
+                    extra.append((math.cos(j * step_rad), math.sin(j * step_rad)))
+                    j += 1
+            ARC_STATS["periods"] += 1
+            if extra:
+                if len(convex_hull(base + extra)) <= N_POINTS:
+                    ARC_STATS["anchored"] += 1
+                    base = base + extra
+                else:
+                    ARC_STATS["overflow"] += 1
+            pts.append(base)
+        m = max(len(p) for p in pts)
+        xs = np.array([[p[min(i, len(p) - 1)][0] for i in range(m)] for p in pts])
+        ys = np.array([[p[min(i, len(p) - 1)][1] for i in range(m)] for p in pts])
+        self.set_points(xs, ys)
+
+    AfvConstraint.prepare = prepare  # type: ignore[method-assign]
+    init = allocator.Allocator.__init__
+
+    def init_unfused(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        init(self, *args, **kwargs)
+        self._afv_rows = None  # the fused kernel would bypass ``prepare``
+
+    allocator.Allocator.__init__ = init_unfused  # type: ignore[method-assign]
+
+
 def _p2(x: np.ndarray) -> np.ndarray:
     return x[1:-1] - 0.5 * (x[:-2] + x[2:])
 
@@ -132,6 +215,15 @@ def main() -> None:
     ap.add_argument("--wheel", choices=WHEELS)
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="override a calibration field (SI units, as in Calibration)")
+    ap.add_argument("--afv-arc-step-deg", type=float, default=0.0, metavar="DEG",
+                    help="probe: add friction-circle points at fixed multiples of DEG between "
+                         "adjacent saturated AFV hull vertices (readable AFV path; 0: off, "
+                         "negative: the readable path without extra points)")
+    ap.add_argument("--afv-rate-scale", type=float, default=1.0, metavar="X",
+                    help="probe: the AFV's torque rate window X times wider "
+                         "(the actuation's limiter unchanged; 1: as calibrated)")
+    ap.add_argument("--afv-steer-rate-scale", type=float, default=1.0, metavar="X",
+                    help="probe: the AFV's steering rate window X times wider")
     ap.add_argument("--dump", metavar="NPZ",
                     help="also write every logged stage, one row a period, to this .npz")
     a = ap.parse_args()
@@ -141,9 +233,15 @@ def main() -> None:
         fields[key] = float(val)
     if fields:
         _override(fields)
+    if a.afv_rate_scale != 1.0 or a.afv_steer_rate_scale != 1.0:
+        _widen_afv_rates(a.afv_rate_scale, a.afv_steer_rate_scale)
+    if a.afv_arc_step_deg != 0.0:
+        _anchor_afv_arc(math.radians(a.afv_arc_step_deg))
     _instrument()
     cfg, kw, _trace, summ, ch = run(a)
     print(headline(f"{a.maneuver} {kw} {fields}", summ, ch))
+    if a.afv_arc_step_deg != 0.0:
+        print(f"arc anchoring: {ARC_STATS}")
     L = {k: np.array(v) for k, v in LOG.items()}
     if a.dump:
         np.savez(a.dump, **L)
