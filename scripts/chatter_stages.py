@@ -15,7 +15,15 @@ above the chatter thresholds (steer 0.05 deg, torque 5 N m, forces 5 N m / r, de
 the reversals of the commands. The logging wraps ``Controller.step`` and
 ``Actuation.commands`` of this process only, with ``Actuation.step`` taking the
 method-by-method path (``ActuationReference.step``, equal to the one-call kernel) so that
-``commands`` is called (diagnostic tool).
+``commands`` is called (diagnostic tool). ``--dump`` also writes each period's constraint
+polygons (``poly``, (4, K, 2) vertices in N, flattened) and each wheel's distance to its
+bound (``slack``).
+
+Probes of the AFV bound (docs/control.md, item 22), each a change of this process only:
+``--afv-steer-rate-scale X`` / ``--afv-rate-scale X`` widen the AFV's steering / torque
+rate window X times (the actuation's limiter unchanged); ``--afv-arc-step-deg D`` adds the
+friction circle's points at the fixed directions k D between adjacent fully sliding hull
+vertices (a bound whose vertices on the circle do not move with the window's sampling).
 """
 
 from __future__ import annotations
