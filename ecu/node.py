@@ -16,7 +16,9 @@ import numpy as np
 
 import dbc
 from dbc import limits
+from dbc.burst import FrameBurst
 from dbc.codec import command_specs, compile_source, frame_lines, status_specs
+from dbc.command_unpack import command_applier
 from dbc.e2e import COUNTER_MODULO
 from dbc.types import Commands, EcuStatus, Sensors
 from ecu.calibration import Calibration
@@ -170,6 +172,7 @@ class EcuCore:
         self._command_targets = {
             fid: limits.command_targets(dbc.command_signal_names(fid)) for fid in self._command_ids
         }
+        self._command_appliers = {fid: command_applier(fid) for fid in self._command_ids}
         self.modes = ModeMachine(mode_config)
         self.counters = EcuCounters()
         self._last_step_us = 0.0
@@ -233,6 +236,25 @@ class EcuCore:
         if rx:
             self.receiver.feed_burst(rx)
 
+    def feed_frames(self, burst: FrameBurst) -> None:
+        """``feed_all`` of ``burst.messages()`` from the burst's rows (tested equal): a
+        frame with a command ID to the foreign-sender check as its message, the others to
+        the receiver's row path (checked and decoded by one compiled call)."""
+        command_ids = self._command_ids
+        if command_ids.isdisjoint(burst.ids):
+            self.receiver.feed_frames(burst)
+            return
+        heard = self.feedback.heard
+        clock = self.clock
+        rest = []
+        for j, fid in enumerate(burst.ids):
+            if fid in command_ids:
+                heard(burst.message(j), clock())
+            else:
+                rest.append(j)
+        if rest:
+            self.receiver.feed_frames(burst.select(rest))
+
     def _inputs_ok(self, now: float) -> tuple[bool, Sensors | None]:
         sensors = self.receiver.value()
         if sensors is None:
@@ -295,10 +317,10 @@ class EcuCore:
         note = self.feedback.note_sent
         for frame in frames:
             note(frame)
-        targets = self._command_targets
+        appliers = self._command_appliers  # limits.apply_command_values per ID, compiled
         torque, steer = self._sent_torque_nm, self._sent_steer_rad
         for fid, values in self.monitor.allowed_values:
-            limits.apply_command_values(values, targets[fid], torque, steer)
+            appliers[fid](values, torque, steer)
 
     def _note_sent_reference(self, frames: list[can.Message]) -> None:
         """``_note_sent`` decoding each frame again (readable; tested equal)."""

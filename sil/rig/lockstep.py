@@ -1,7 +1,12 @@
 """Lockstep SIL: the same ECU core, plant, codec, E2E and monitor on virtual time.
 
-Frames pass through python-can's ``virtual`` bus inside one process, stamped with
-virtual time, so a run is deterministic and much faster than real time. The timing
+Frames are stamped with virtual time, so a run is deterministic and much faster than real
+time. Without frame faults a period's sensor frames pass as one ``dbc.burst.FrameBurst``
+(IDs, DLCs, a matrix of bytes) from the plant's encoder to the ECU's receiver and the bus
+log, and the ECU's frames to the plant's intake and the log as its monitor passed them;
+with frame faults or a foreign node every frame is a ``can.Message`` on python-can's
+``virtual`` bus inside the process, through the fault wrappers (the same frames and
+records either way; tested byte for byte). The timing
 mirrors the real-time rig: the plant publishes its sensor frames at t_k, the ECU runs
 ``ecu_offset_s`` later (as the real ECU phases its schedule after the sensor burst),
 and its commands take effect ``command_delay_s`` after t_k (the real plant applies
@@ -22,6 +27,8 @@ from typing import TYPE_CHECKING, Any, cast
 import can
 from can.interfaces.virtual import VirtualBus
 
+import dbc
+from dbc.burst import FrameBurst
 from dbc.codec import MESSAGE_SLOTS_KNOWN
 from ecu.node import EcuCore
 from ecu.options import Options
@@ -191,6 +198,18 @@ class VirtualClock:
 
 
 
+def _warm_up_rows(plant: Plant | FmuPlant) -> None:
+    """The array path's compiled receive (rows, staleness, value) on a throw-away
+    receiver: loaded from numba's cache before the first cycle, not in it."""
+    rx = dbc.SensorReceiver(clock=lambda: 0.0)
+    encoder = dbc.SensorEncoder()
+    for k in range(2):
+        burst = FrameBurst.from_messages(encoder.encode(plant.sensors(), force_all=True), 0.0)
+        rx.feed_frames(burst, 0.01 * k)
+        rx.stale(0.01 * k)
+        rx.value()
+
+
 def make_plant(cfg: RunConfig) -> Plant | FmuPlant:
     """The native plant, or the FMU behind the plant's seam when ``cfg.plant_fmu`` is set."""
     params = VehicleParams.load(cfg.vehicle)
@@ -212,15 +231,26 @@ def run_lockstep(
     ecu_offset_s: float = 0.0003,
     command_delay_s: float = 0.002,
     stop: Callable[[], bool] | None = None,
+    bursts: bool | None = None,
 ) -> RunRecords:
     """Run one maneuver in lockstep; return the same records as the real-time rig.
 
     Faults (``cfg.faults``, parsed into a ``FaultPlan``) act as in the real-time rig: each
     side's bus is wrapped with its frame faults (``faults.wrap_bus``), a foreign node sends
     on its own bus, ECU overruns come from ``faults.overrun_hook`` and a killed node stops
-    sending and receiving (the car keeps rolling). ``bus.blf`` is written by a logger node on the
-    same virtual channel, so it holds what was on the wire. ``stop`` (checked once per
+    sending and receiving (the car keeps rolling). ``bus.blf`` holds what was on the wire:
+    written by a logger node on the same virtual channel, or on the array path from the
+    bursts and frames as they pass. ``stop`` (checked once per
     cycle) ends the run early with the records so far (an interrupt).
+
+    ``bursts``: how frames pass between the nodes. Without frame faults and foreign node
+    (``None``, the default, or ``True``), each period's sensor frames go from the plant's
+    encoder to the ECU's receiver and the bus log as one ``dbc.burst.FrameBurst`` (IDs,
+    DLCs and a matrix of bytes), and the ECU's frames, as its monitor passed them, to the
+    plant's intake and the log without a copy: the frames, records and summary of the
+    python-can path, every frame byte for byte in ``bus.blf`` (tested equal). With frame
+    faults or a foreign node (or ``bursts=False``) every frame is a ``can.Message`` on
+    python-can's virtual bus, through the fault wrappers, as on a real bus.
     """
     clock = VirtualClock()
     channel = f"lockstep-{uuid.uuid4().hex}"
@@ -236,6 +266,10 @@ def run_lockstep(
     foreign = ForeignNode(plan.foreign, seed=plan.seed, t0_s=0.0) if plan.foreign else None
     foreign_bus = LockstepBus(channel=channel, preserve_timestamps=True) if foreign else None
     overrun = overrun_hook(plan.overruns, seed=plan.seed)
+    direct = plant_bus is plant_wire and ecu_bus is ecu_wire and foreign is None
+    if bursts and not direct:
+        raise ValueError("frame bursts need a run without frame faults and foreign node")
+    direct = direct and bursts is not False
     budget_s = cfg.budget_ms * 1e-3
     plant = make_plant(cfg)
     core = EcuCore(cfg.ecu_calibration(), Options(**cfg.options()), reference,
@@ -263,6 +297,8 @@ def run_lockstep(
             send(foreign_bus, frame, frame.timestamp)
 
     plant_core.warm_up()  # compiled paths loaded before the first cycle, not in it
+    if direct:
+        _warm_up_rows(plant)
     n_cycles = round(duration_s / period_s)
     # Garbage collection as in the real-time ECU (ecu.rt): the heap built so far (modules,
     # maneuver, solver, JIT kernels) is frozen out of the collector's reach, automatic
@@ -284,6 +320,10 @@ def run_lockstep(
             blf.log(msgs)
             return len(msgs)
 
+        log_burst = blf.log_burst
+        log = blf.log
+        sensor_burst: FrameBurst | None = None  # direct: the ECU's and the plant's inbox
+        command_frames: list[can.Message] = []
         try:
             for k in range(n_cycles + 1):
                 if stop is not None and stop():
@@ -292,18 +332,30 @@ def run_lockstep(
                     gc.collect(0)
                 t_k = k * period_s
                 clock.t = t_k
-                sensor_frames = plant_core.publish(t_k)  # the car keeps rolling after a kill
-                if t_k < t_kill_plant:
-                    send_burst(plant_bus, sensor_frames, t_k)
-                foreign_turn(t_k)
-                frames += log_wire()
+                if direct:  # the car keeps rolling after a kill
+                    burst = plant_core.publish_burst(t_k)
+                    if t_k < t_kill_plant:
+                        n = len(burst.ids)
+                        plant_wire.sent += n
+                        log_burst(burst)
+                        frames += n
+                        sensor_burst = burst
+                else:
+                    sensor_frames = plant_core.publish(t_k)
+                    if t_k < t_kill_plant:
+                        send_burst(plant_bus, sensor_frames, t_k)
+                    foreign_turn(t_k)
+                    frames += log_wire()
                 if k == n_cycles:
                     break
                 clock.t = t_k + ecu_offset_s
                 if first_cycle_unix_s is None:
                     first_cycle_unix_s = time.time()
                 if t_k < t_kill_ecu:
-                    core.feed_all(received(ecu_bus))
+                    if not direct:
+                        core.feed_all(received(ecu_bus))
+                    elif sensor_burst is not None:
+                        core.feed_frames(sensor_burst)
                     result = core.cycle(now=clock.t, overrun_last_cycle=overran)
                     delay_s = overrun(k, t_k) if overrun is not None else 0.0
                     t_done = clock.t + delay_s  # virtual time: compute itself takes none
@@ -314,15 +366,27 @@ def run_lockstep(
                         sent = core.discard(result)
                     else:
                         sent = core.release(result, clock.t)
-                    send_burst(ecu_bus, sent, t_done)
+                    if direct:
+                        for msg in sent:
+                            msg.timestamp = t_done
+                        ecu_wire.sent += len(sent)
+                        log(sent)
+                        frames += len(sent)
+                        command_frames = sent
+                    else:
+                        send_burst(ecu_bus, sent, t_done)
                     ecu_rows.append(result, clock.t, t_done, overran)
-                foreign_turn(clock.t)
-                frames += log_wire()
+                sensor_burst = None
+                if not direct:
+                    foreign_turn(clock.t)
+                    frames += log_wire()
                 t_cmd = t_k + command_delay_s
                 plant_core.integrate_to(t_cmd)
                 clock.t = t_cmd
                 if t_k < t_kill_plant:
-                    plant_core.receive_all(received(plant_bus), t_cmd)
+                    plant_core.receive_all(command_frames if direct else received(plant_bus),
+                                           t_cmd)
+                command_frames = []
                 plant_core.integrate_to(t_k + period_s)
         finally:
             gc.unfreeze()
