@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from dbc.__main__ import BITRATE
+from dbc.limits import CONTROL_PERIOD_S
 from dbc.validate import (
     BUDGET_MS,
     MU,
@@ -212,7 +213,7 @@ def print_summary(s: dict) -> None:
     lines = [
         f"maneuver {s['maneuver']}  mode {s['mode']}  transport {s['transport']}",
         f"options {json.dumps(s['options'])}  sensors {s['config'].get('sensors')} "
-        f"(seed {s['config'].get('seed')})  duration {s['duration_s']:.2f} s  "
+        f"(seed {s['config'].get('seed')})  duration {_duration(s)}  "
         f"cycles {s['cycles']}",
         f"timing   overruns {s['overruns']}  missed periods {s['missed_command_periods']}  "
         f"step p50/p99/max {_fmt(step['p50'], digits=3)}/{_fmt(step['p99'], digits=3)}/"
@@ -228,6 +229,15 @@ def print_summary(s: dict) -> None:
         f"written to {s['out_dir']}",
     ]
     print("\n".join(lines))
+
+
+def _duration(s: dict) -> str:
+    """The maneuver's length, and where an interrupted run stopped (its ECU cycles)."""
+    text = f"{s['duration_s']:.2f} s"
+    if s.get("interrupted"):
+        text += (f" (stopped by {s.get('interrupted_by')} after {s['cycles']} cycles, "
+                 f"{s['cycles'] * CONTROL_PERIOD_S:.2f} s)")
+    return text
 
 
 def _chatter_line(c: dict | None) -> str:
