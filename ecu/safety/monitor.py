@@ -33,10 +33,28 @@ import numpy as np
 
 import dbc
 from dbc import limits
-from dbc.codec import spec_by_name
+from dbc.codec import compile_source, spec_by_name
 
 _TORQUE_SIGNALS = ("TrqDem_FL", "TrqDem_FR", "TrqDem_RL", "TrqDem_RR")
 _STEER_SIGNALS = ("StrDem_FL", "StrDem_FR", "StrDem_RL", "StrDem_RR")
+
+
+def _judge_source(fid: int, names: tuple[str, ...],
+                  signal_limits: tuple[tuple[int, int], ...]) -> str:
+    """Python source of ``judge_<fid>(values, ref)``: True, with the frame's values taken as
+    the references of its actuators, when every signal has a reference and passes its
+    magnitude and rate limit (the rules of ``_check_one``, straight-line with the raw
+    limits in it; tested equal); else False and ``ref`` untouched."""
+    lines = [f"def judge_{fid}(values, ref):",
+             f"    {', '.join(f'v{j}' for j in range(len(names)))}, = values"]
+    for j, (name, (max_raw, rate_raw)) in enumerate(zip(names, signal_limits, strict=True)):
+        lines += [f"    p{j} = ref[{name!r}]",
+                  f"    if (p{j} is None or v{j} > {max_raw} or v{j} < {-max_raw}"
+                  f" or v{j} - p{j} > {rate_raw} or p{j} - v{j} > {rate_raw}):",
+                  "        return False"]
+    lines += [f"    ref[{name!r}] = v{j}" for j, name in enumerate(names)]
+    lines.append("    return True")
+    return "\n".join(lines) + "\n"
 
 
 class SafetyMonitor:
@@ -63,6 +81,12 @@ class SafetyMonitor:
             fid: (self._lengths[fid], names, lims, dbc.command_unpacker(fid))
             for fid, (names, lims) in self._signals.items()
         }
+        # per command ID, the frame length, unpacking and compiled judgement of ``check``
+        self._fast = {
+            fid: (length, unpack,
+                  compile_source(_judge_source(fid, names, lims), f"judge_{fid}"))
+            for fid, (length, names, lims, unpack) in self._table.items()
+        }
         self._status_ids = dbc.STATUS_FRAME_IDS
         self._ref: dict[str, int | None] = {}
         self._last_t: dict[int, float] = {}
@@ -79,54 +103,51 @@ class SafetyMonitor:
     def check(self, msgs: Iterable[can.Message], now: float | None = None) -> list[can.Message]:
         """The frames of ``msgs`` that may be sent, in order; the others are counted.
 
-        A command frame that passes every rule is judged and taken here in one pass;
-        every other frame through ``_check_one``, which finds and counts its reason (the
-        judgement here changes nothing, so the result is ``check_reference``'s: tested
-        equal).
+        A status frame and a command frame that passes every rule are judged and taken
+        here in one pass (a command frame by its ID's compiled judgement); every other
+        frame through ``_check_one``, which finds and counts its reason (the judgement
+        here changes nothing, so the result is ``check_reference``'s: tested equal).
         """
         out: list[can.Message] = []
         seen: set[int] = set()
         allowed = self.allowed_values = []
-        table = self._table
+        fast = self._fast
+        status_ids = self._status_ids
         ref = self._ref
         last_t = self._last_t
         min_interval_s = self.min_interval_s
+        passed = 0
         for msg in msgs:
             fid = msg.arbitration_id
-            entry = table.get(fid)
-            data = msg.data
-            passes = False
-            if (entry is not None and type(data) is bytearray
-                    and len(data) == entry[0] and fid not in seen
-                    and not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame)):
-                last = last_t.get(fid) if now is not None else None
-                if last is None or not now - last < min_interval_s:  # type: ignore[operator]
-                    _, names, signal_limits, unpack = entry
-                    values = unpack(int.from_bytes(data, "little"))
-                    passes = True
-                    for n, v, (max_raw, rate_raw) in zip(names, values, signal_limits,
-                                                         strict=True):
-                        p = ref[n]
-                        if (p is None or v > max_raw or v < -max_raw or v - p > rate_raw
-                                or p - v > rate_raw):
-                            passes = False
-                            break
-            if passes:
-                for n, v in zip(names, values, strict=True):
-                    ref[n] = v
-                seen.add(fid)
-                allowed.append((fid, values))
-                if now is not None:
-                    last_t[fid] = now
-                out.append(msg)
-                self.passed += 1
-                continue
+            entry = fast.get(fid)
+            if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+                entry = None
+            elif entry is None:
+                if fid in status_ids:
+                    out.append(msg)
+                    passed += 1
+                    continue
+            else:
+                data = msg.data
+                if type(data) is bytearray and len(data) == entry[0] and fid not in seen:
+                    last = last_t.get(fid) if now is not None else None
+                    if last is None or not now - last < min_interval_s:  # type: ignore[operator]
+                        values = entry[1](int.from_bytes(data, "little"))
+                        if entry[2](values, ref):
+                            seen.add(fid)
+                            allowed.append((fid, values))
+                            if now is not None:
+                                last_t[fid] = now
+                            out.append(msg)
+                            passed += 1
+                            continue
             reason = self._check_one(msg, now, seen, allowed)
             if reason is None:
                 out.append(msg)
-                self.passed += 1
+                passed += 1
             else:
                 self._block(reason)
+        self.passed += passed
         return out
 
     def check_reference(self, msgs: Iterable[can.Message],
