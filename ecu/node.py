@@ -30,6 +30,8 @@ from ecu.safety.feedback import CommandFeedbackMonitor, FeedbackConfig
 from ecu.safety.monitor import SafetyMonitor
 
 _RAW_INDEX_BASE = {"torque_nm": 0, "steer_rad": 4}  # the limiter's raw layout
+_perf_counter = time.perf_counter
+_BUS_VALUE = {m.value: m.bus_value for m in Mode}  # by the mode's value string
 
 
 def _raw_encoder_source() -> str:
@@ -262,7 +264,61 @@ class EcuCore:
         return not self.receiver.stale(now), sensors
 
     def cycle(self, now: float | None = None, overrun_last_cycle: bool = False) -> CycleResult:
-        """Run one control cycle at time ``now``; return the frames to put on the bus."""
+        """Run one control cycle at time ``now``; return the frames to put on the bus.
+
+        The bookkeeping around the controller step reads each attribute once and keys
+        the mode count by the mode's value string (an enum member's hash is a Python
+        call); the same work as ``cycle_reference`` (tested equal, output and state)."""
+        now = self.clock() if now is None else now
+        t_start = _perf_counter()
+        modes = self.modes
+        previous = modes.mode
+        receiver = self.receiver
+        sensors = receiver.value()
+        inputs_ok = sensors is not None and not receiver.stale(now)
+        counters = self.counters
+        if overrun_last_cycle:
+            counters.overruns += 1
+        if inputs_ok:
+            feedback = self._feedback_verdict = self.feedback.note_and_check(
+                self._sent_torque_nm, self._sent_steer_rad, sensors.torque_nm,  # type: ignore[union-attr]
+                sensors.steer_rad, now)  # type: ignore[union-attr]
+        else:
+            self.feedback.note_commands(self._sent_torque_nm, self._sent_steer_rad)
+            feedback = self._feedback_verdict
+        mode = modes.update(inputs_ok, overrun_last_cycle, feedback)
+        counters.cycles += 1
+        mode_cycles = counters.mode_cycles
+        key = mode._value_
+        mode_cycles[key] = mode_cycles.get(key, 0) + 1
+
+        output: ControllerOutput | None = None
+        commands: Commands | None = None
+        command_frames: list[can.Message] = []
+        if mode is Mode.SAFE:
+            commands = self.controller.limiter.safe_output()
+        elif (mode is Mode.NORMAL or mode is Mode.DEGRADED) and sensors is not None:
+            if previous is Mode.STARTUP or previous is Mode.SAFE:
+                self._restart_controller()
+            output = self.controller.step(sensors, self.reference)
+            commands = output.commands
+            diag = output.diagnostics
+            self._solver_status = int(diag.solver_status)
+            self._solver_iterations = int(diag.solver_iterations)
+        # the commands are the limiter's raw references in SI: encode those integers
+        if commands is not None:
+            command_frames = self.command_encoder.encode(self.controller.limiter.raw)
+        step_us = (_perf_counter() - t_start) * 1e6
+        last = self._last_step_us
+        status_frames = self.status_encoder.encode(
+            counters.cycles % 65536, _BUS_VALUE[key], min(counters.overruns, 255),
+            self._solver_status, self._solver_iterations, 65000.0 if last > 65000.0 else last)
+        self._last_step_us = step_us
+        return CycleResult(command_frames, status_frames, mode, sensors, output, commands, step_us)
+
+    def cycle_reference(self, now: float | None = None,
+                        overrun_last_cycle: bool = False) -> CycleResult:
+        """``cycle`` written plainly (readable; the oracle of ``cycle``)."""
         now = self.clock() if now is None else now
         t_start = time.perf_counter()
         previous = self.modes.mode
@@ -293,7 +349,6 @@ class EcuCore:
             self._solver_status = int(diag.solver_status)
             self._solver_iterations = int(diag.solver_iterations)
 
-        # the commands are the limiter's raw references in SI: encode those integers
         command_frames: list[can.Message] = []
         if commands is not None:
             limiter = self.controller.limiter

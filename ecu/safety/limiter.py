@@ -94,6 +94,12 @@ class Limiter:
         self._out = self._commands()
 
     @property
+    def raw(self) -> list[int]:
+        """All eight raw references (torque FL..RR, then steering FL..RR), as Python
+        ints: ``torque_raw + steer_raw`` in one conversion."""
+        return self._raw.tolist()
+
+    @property
     def torque_raw(self) -> list[int]:
         """The raw torque references (FL, FR, RL, RR), as Python ints."""
         return self._raw[:4].tolist()

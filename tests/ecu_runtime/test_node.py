@@ -136,3 +136,47 @@ def test_sent_record_equals_decoding_the_released_frames_again() -> None:
             core.monitor.reset(core._sent_torque_nm, core._sent_steer_rad)
             core.controller.limiter.reset(core._sent_torque_nm, core._sent_steer_rad)
     assert core.monitor.blocked
+
+
+def _frames(frames) -> list[tuple[int, bytes]]:
+    return [(f.arbitration_id, bytes(f.data)) for f in frames]
+
+
+def _core_state(core: EcuCore) -> tuple:
+    c = core.counters
+    return (c.cycles, c.overruns, dict(c.mode_cycles), core.modes.mode, core.modes.stale_cycles,
+            core._solver_status, core._solver_iterations, core._feedback_verdict,
+            core.controller.limiter.raw, core.summary())
+
+
+def test_cycle_equals_cycle_reference(monkeypatch) -> None:
+    """``cycle`` against ``cycle_reference`` (the plain form, the oracle) on two cores fed
+    the same frames through start-up, normal cycles, overruns, a sensor outage into SAFE
+    and back: the same frames (status step time from one fake clock), results and state
+    after every cycle."""
+    import ecu.node as node
+
+    ticks = iter(range(10**6))
+    fake = lambda: next(ticks) * 2.0**-16  # noqa: E731  (exact steps: equal differences)
+    monkeypatch.setattr(node, "_perf_counter", fake)
+    monkeypatch.setattr(node.time, "perf_counter", fake)
+    fast, clock, enc = make_core()
+    ref, ref_clock, ref_enc = make_core()
+    for k in range(260):
+        t = 0.01 * k
+        clock.t = ref_clock.t = t
+        outage = 40 <= k < 60  # no sensor frames: stale, then SAFE (recovery after 1 s)
+        if not outage:
+            for core, e in ((fast, enc), (ref, ref_enc)):
+                for frame in e.encode(sensors(22.0 * t)):
+                    core.feed(frame)
+        overrun = k in (20, 21, 150)
+        a = fast.cycle(now=t, overrun_last_cycle=overrun)
+        b = ref.cycle_reference(now=t, overrun_last_cycle=overrun)
+        assert _frames(a.command_frames) == _frames(b.command_frames), k
+        assert _frames(a.status_frames) == _frames(b.status_frames), k
+        assert (a.mode, a.step_us, a.commands is None, a.output is None, a.sensors is None) == (
+            b.mode, b.step_us, b.commands is None, b.output is None, b.sensors is None), k
+        assert _frames(fast.release(a, t)) == _frames(ref.release(b, t)), k
+        assert _core_state(fast) == _core_state(ref), k
+    assert {"normal", "safe"} <= set(fast.counters.mode_cycles)
