@@ -322,6 +322,14 @@ def run_lockstep(
 
         log_burst = blf.log_burst
         log = blf.log
+        # the per-period calls, looked up once
+        publish_burst = plant_core.publish_burst
+        integrate_to = plant_core.integrate_to
+        receive_all = plant_core.receive_all
+        feed_frames = core.feed_frames
+        cycle = core.cycle
+        release = core.release
+        append_row = ecu_rows.append
         sensor_burst: FrameBurst | None = None  # direct: the ECU's and the plant's inbox
         command_frames: list[can.Message] = []
         try:
@@ -333,7 +341,7 @@ def run_lockstep(
                 t_k = k * period_s
                 clock.t = t_k
                 if direct:  # the car keeps rolling after a kill
-                    burst = plant_core.publish_burst(t_k)
+                    burst = publish_burst(t_k)
                     if t_k < t_kill_plant:
                         n = len(burst.ids)
                         plant_wire.sent += n
@@ -355,8 +363,8 @@ def run_lockstep(
                     if not direct:
                         core.feed_all(received(ecu_bus))
                     elif sensor_burst is not None:
-                        core.feed_frames(sensor_burst)
-                    result = core.cycle(now=clock.t, overrun_last_cycle=overran)
+                        feed_frames(sensor_burst)
+                    result = cycle(clock.t, overran)
                     delay_s = overrun(k, t_k) if overrun is not None else 0.0
                     t_done = clock.t + delay_s  # virtual time: compute itself takes none
                     overran = delay_s > budget_s - ecu_offset_s
@@ -365,7 +373,7 @@ def run_lockstep(
                         missed += 1 + int(delay_s // period_s)
                         sent = core.discard(result)
                     else:
-                        sent = core.release(result, clock.t)
+                        sent = release(result, clock.t)
                     if direct:
                         for msg in sent:
                             msg.timestamp = t_done
@@ -375,19 +383,19 @@ def run_lockstep(
                         command_frames = sent
                     else:
                         send_burst(ecu_bus, sent, t_done)
-                    ecu_rows.append(result, clock.t, t_done, overran)
+                    append_row(result, clock.t, t_done, overran)
                 sensor_burst = None
                 if not direct:
                     foreign_turn(clock.t)
                     frames += log_wire()
                 t_cmd = t_k + command_delay_s
-                plant_core.integrate_to(t_cmd)
+                integrate_to(t_cmd)
                 clock.t = t_cmd
                 if t_k < t_kill_plant:
-                    plant_core.receive_all(command_frames if direct else received(plant_bus),
+                    receive_all(command_frames if direct else received(plant_bus),
                                            t_cmd)
                 command_frames = []
-                plant_core.integrate_to(t_k + period_s)
+                integrate_to(t_k + period_s)
         finally:
             gc.unfreeze()
             if gc_enabled:
