@@ -13,7 +13,7 @@ The loop runs its default frame path (each period's sensor frames as one array b
 virtual bus, the path a run with frame faults takes), stage beside stage.
 
 Usage:
-    .venv/bin/python bench/bench_lockstep.py [--maneuver dlc] [--repeats 3] [--messages]
+    .venv/bin/python bench/bench_lockstep.py [--maneuver dlc] [--repeats 3] [--messages] [--cpu]
 """
 
 from __future__ import annotations
@@ -49,10 +49,10 @@ STAGES: tuple[tuple[str, str, str | None, str], ...] = (
 )
 
 
-def _wrap(owner: object, attr: str, label: str, acc: collections.Counter) -> Callable[[], None]:
-    """Time every call of ``owner.attr`` into ``acc[label]``; returns the undo."""
+def _wrap(owner: object, attr: str, label: str, acc: collections.Counter,
+          clock: Callable[[], float] = time.perf_counter) -> Callable[[], None]:
+    """Time every call of ``owner.attr`` into ``acc[label]`` by ``clock``; returns the undo."""
     f = getattr(owner, attr)
-    clock = time.perf_counter
 
     def timed(*args, **kwargs):
         t0 = clock()
@@ -65,10 +65,13 @@ def _wrap(owner: object, attr: str, label: str, acc: collections.Counter) -> Cal
     return lambda: setattr(owner, attr, f)
 
 
-def stage_times(maneuver: str = "dlc", repeats: int = 3, bursts: bool | None = None
-                ) -> tuple[float, dict[str, float]]:
+def stage_times(maneuver: str = "dlc", repeats: int = 3, bursts: bool | None = None,
+                cpu: bool = False) -> tuple[float, dict[str, float]]:
     """The loop's real-time factor (all repeats) and each stage's us per period
-    (``bursts``: ``run_lockstep``'s frame path; None: its default, the array path)."""
+    (``bursts``: ``run_lockstep``'s frame path; None: its default, the array path;
+    ``cpu``: the stages timed by the main thread's CPU time, which other processes' load
+    does not inflate, instead of wall time). "whole run, main-thread CPU" is each
+    ``run_lockstep`` call's CPU time per period, its set-up included."""
     import importlib
 
     from sil.rig.config import RunConfig
@@ -83,14 +86,17 @@ def stage_times(maneuver: str = "dlc", repeats: int = 3, bursts: bool | None = N
     undo = []
     for label, module, cls, attr in STAGES:
         mod = importlib.import_module(module)
-        undo.append(_wrap(getattr(mod, cls) if cls else mod, attr, label, acc))
+        undo.append(_wrap(getattr(mod, cls) if cls else mod, attr, label, acc,
+                          time.thread_time if cpu else time.perf_counter))
     try:
-        wall = 0.0
+        wall = run_cpu = 0.0
         periods = 0
         for _ in range(repeats):
             with tempfile.TemporaryDirectory() as tmp:
+                c0 = time.thread_time()
                 raw = run_lockstep(cfg, man.reference, man.duration_s, Path(tmp),
                                    bursts=bursts)
+                run_cpu += time.thread_time() - c0
             wall += raw.loop_wall_s or 0.0
             periods += len(raw.ecu_rows)
     finally:
@@ -98,6 +104,7 @@ def stage_times(maneuver: str = "dlc", repeats: int = 3, bursts: bool | None = N
             u()
     stages = {label: acc[label] / periods * 1e6 for label, *_ in STAGES}
     stages["whole loop"] = wall / periods * 1e6
+    stages["whole run, main-thread CPU"] = run_cpu / periods * 1e6
     return man.duration_s * repeats / wall, stages
 
 
@@ -108,12 +115,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--messages", action="store_true",
                     help="also time the python-can frame path (the one frame faults take), "
                          "beside the array path")
+    ap.add_argument("--cpu", action="store_true",
+                    help="time the stages by the main thread's CPU time (steadier on a loaded "
+                         "machine; each call's timer costs more) instead of wall time")
     args = ap.parse_args(argv)
     from bench.bench_compare import commonroad_mb_rtf
 
     cr0 = commonroad_mb_rtf(1.0)
-    rtf, stages = stage_times(args.maneuver, args.repeats)
-    rtf_msg, stages_msg = (stage_times(args.maneuver, args.repeats, bursts=False)
+    rtf, stages = stage_times(args.maneuver, args.repeats, cpu=args.cpu)
+    rtf_msg, stages_msg = (stage_times(args.maneuver, args.repeats, bursts=False, cpu=args.cpu)
                            if args.messages else (None, {}))
     cr1 = commonroad_mb_rtf(1.0)
     cr = 0.5 * (cr0 + cr1)
@@ -122,7 +132,8 @@ def main(argv: list[str] | None = None) -> int:
           f"ratio {rtf / cr:.2f} (goal >= 10)")
     if rtf_msg is not None:
         print(f"  python-can frame path: loop {rtf_msg:.2f}x real time, ratio {rtf_msg / cr:.2f}")
-    head = "array path" + ("   python-can path" if stages_msg else "")
+    head = ("array path" + ("   python-can path" if stages_msg else "")
+            + ("  (stages: main-thread CPU)" if args.cpu else ""))
     print(f"  {'us / period':46s} {head}")
     for label, us in stages.items():
         other = f" {stages_msg[label]:17.1f}" if stages_msg else ""
