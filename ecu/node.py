@@ -30,7 +30,6 @@ from ecu.safety.feedback import CommandFeedbackMonitor, FeedbackConfig
 from ecu.safety.monitor import SafetyMonitor
 
 _RAW_INDEX_BASE = {"torque_nm": 0, "steer_rad": 4}  # the limiter's raw layout
-_perf_counter = time.perf_counter
 _BUS_VALUE = {m.value: m.bus_value for m in Mode}  # by the mode's value string
 
 
@@ -270,7 +269,7 @@ class EcuCore:
         the mode count by the mode's value string (an enum member's hash is a Python
         call); the same work as ``cycle_reference`` (tested equal, output and state)."""
         now = self.clock() if now is None else now
-        t_start = _perf_counter()
+        t_start = time.perf_counter()
         modes = self.modes
         previous = modes.mode
         receiver = self.receiver
@@ -308,7 +307,7 @@ class EcuCore:
         # the commands are the limiter's raw references in SI: encode those integers
         if commands is not None:
             command_frames = self.command_encoder.encode(self.controller.limiter.raw)
-        step_us = (_perf_counter() - t_start) * 1e6
+        step_us = (time.perf_counter() - t_start) * 1e6
         last = self._last_step_us
         status_frames = self.status_encoder.encode(
             counters.cycles % 65536, _BUS_VALUE[key], min(counters.overruns, 255),

@@ -158,7 +158,6 @@ def test_cycle_equals_cycle_reference(monkeypatch) -> None:
 
     ticks = iter(range(10**6))
     fake = lambda: next(ticks) * 2.0**-16  # noqa: E731  (exact steps: equal differences)
-    monkeypatch.setattr(node, "_perf_counter", fake)
     monkeypatch.setattr(node.time, "perf_counter", fake)
     fast, clock, enc = make_core()
     ref, ref_clock, ref_enc = make_core()
