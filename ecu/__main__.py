@@ -90,6 +90,11 @@ def _setup(
     for path in (args.stats_out, args.rows_out):
         if path is not None:
             _check_output(path)
+    if args.cpu is not None and hasattr(os, "sched_getaffinity"):
+        allowed = sorted(os.sched_getaffinity(0))
+        if args.cpu not in allowed:
+            raise InputError(f"--cpu {args.cpu}: not a CPU this process may run on "
+                             f"({', '.join(map(str, allowed))})")
     try:
         plan = faults.FaultPlan.parse(args.fault, seed=args.fault_seed)
     except ValueError as exc:

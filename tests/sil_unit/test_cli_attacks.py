@@ -9,6 +9,7 @@ earlier run survives into the new one.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -41,6 +42,17 @@ def test_ecu_output_path_that_is_a_folder_is_refused_before_the_run(flag, tmp_pa
                 str(ref), "--duration", "0.05", flag, str(tmp_path)])
     _one_line_exit_2(res, "python -m ecu", f"{tmp_path}: is a folder")
     assert "ecu: bus" not in res.stderr  # refused before the bus was opened
+
+
+def test_ecu_cpu_it_may_not_run_on_is_refused_before_the_run(tmp_path) -> None:
+    """Oracle: the CPUs the kernel lets this process use (``os.sched_getaffinity``)."""
+    ref = tmp_path / "ref.json"
+    reference_file.save(maneuvers.build("step-yaw", speed_mps=22.2).reference, ref)
+    cpu = max(os.sched_getaffinity(0)) + 1
+    res = _run(["-m", "ecu", "--interface", "virtual", "--channel", "attack", "--reference",
+                str(ref), "--duration", "0.05", "--cpu", str(cpu)])
+    _one_line_exit_2(res, "python -m ecu", f"--cpu {cpu}: not a CPU this process may run on")
+    assert "ecu: bus" not in res.stderr
 
 
 @pytest.mark.parametrize("flag", ["--stats-out", "--rows-out"])
