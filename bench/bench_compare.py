@@ -162,10 +162,20 @@ def main(argv: list[str] | None = None) -> int:
     ls, note = _try(lockstep_loop_rtf, 1 if short else 3)
     rel("lockstep DLC loop", None if ls is None else ls[0], "x RT", "CommonRoad MB", cr_rtf,
         10.0, True, note)
+    # the step's anchor is timed again right before and after it: this VM's speed drifts
+    # by up to 1.7x within minutes, more than the goal's margin
+    pq_before, _ = _try(piqp_solve_us, 300 if short else 3000)
     st, note = _try(controller_step_us, 2.0 if short else 8.0, 1 if short else 3)
+    pq_after, _ = _try(piqp_solve_us, 300 if short else 3000)
     s50, s99, a50 = st if st is not None else (None, None, None)
-    rel("Controller.step p50", s50, "us", "piqp p50", pq50, 2.5, False, note)
-    rel("Controller.step p99", s99, "us", "piqp p99", pq99, 6.0, False, note)
+    near50, near99 = pq50, pq99
+    if pq_before is not None and pq_after is not None:
+        near50 = 0.5 * (pq_before[0] + pq_after[0])
+        near99 = 0.5 * (pq_before[1] + pq_after[1])
+        note = (f"piqp timed beside it: p50 {pq_before[0]:.1f} before, {pq_after[0]:.1f} "
+                f"after (us); {note}").rstrip("; ")
+    rel("Controller.step p50", s50, "us", "piqp p50 beside it", near50, 2.5, False, note)
+    rel("Controller.step p99", s99, "us", "piqp p99 beside it", near99, 6.0, False, note)
     rel("  step p50 vs 96-row piqp", s50, "us", "piqp 8x96 p50", pq_afv50, math.inf, False,
         note, goal_txt="(context: AFV-size QP)")
     figs[-1].met = None
