@@ -28,6 +28,8 @@ from sil.rig.transport import (
 from sil.rig.validate import build_maneuver  # noqa: F401  (also sil.rig.run.build_maneuver)
 
 if TYPE_CHECKING:  # the checks and metrics run after the loop: imported there, off start-up
+    from collections.abc import Sequence
+
     from sil.rig import buscheck
     from sil.rig.plot_worker import PlotWorker
     from sil.scenario.maneuvers import Maneuver
@@ -225,7 +227,7 @@ def compose_summary(cfg: RunConfig, man: Maneuver, trace: Trace,
     for name in crashed:
         if name in rcs and not (startup and startup["process"] == name):
             reasons.append(f"{name} {_exit_text(rcs[name])} (see {name}.stderr)")
-    step = ecu.get("ecu_step_ms", metrics.percentiles([]))
+    step = ecu.get("ecu_step_ms") or step_from_rows(raw.ecu_rows)
     tracking = _tracking(man, trace)
     e2e = {"ecu": ecu.get("e2e_rejects", {}), "plant": plant.get("e2e_rejects", {})}
     summary = {
@@ -292,6 +294,21 @@ def compose_summary(cfg: RunConfig, man: Maneuver, trace: Trace,
     summary["exit_code"] = outcome.exit_code(summary)
     summary["ok"] = summary["exit_code"] == outcome.EXIT_OK
     return summary
+
+
+def step_from_rows(rows: Sequence[dict]) -> dict:
+    """The ECU step's percentiles (ms) from its cycle rows: what a killed ECU, which wrote
+    no stats file, still recorded in its row stream as it ran (its stats take the same
+    per-cycle step times)."""
+    import numpy as np
+
+    from sil.scenario import metrics
+
+    column = getattr(rows, "column", None)
+    us = column("step_us") if column is not None else None
+    if us is None:
+        us = np.array([r["step_us"] for r in rows if r.get("step_us") is not None], dtype=float)
+    return metrics.percentiles(us * 1e-3)
 
 
 def _tracking(man: Maneuver, trace: Trace) -> dict:
