@@ -19,8 +19,8 @@ the real-time timing put back: a fixed command delay (``--delay-ms``), a per-per
 of 1 ms in a share ``--share-1ms`` of the periods and 2 ms in the others (``--draws``
 random schedules per seed), the delays a real-time run measured (``--delays-from``), or a
 fault (``--fault overrun:T:MS`` for a stall). It prints the worst chatter per run and
-the spread over seeds and draws. The per-period delay is handed to ``run_lockstep`` as
-its ``command_delay_s``: a float whose sum with t_k looks the period's delay up.
+the spread over seeds and draws. The per-period delays are handed to ``run_lockstep`` as
+its ``command_delay_s`` schedule.
 """
 
 from __future__ import annotations
@@ -49,30 +49,6 @@ PLANT_STEP_S = 0.001
 DELIVERY_S = 0.00005  # bus delivery, send to the plant's receive (NOTES.md: median 52 us)
 COMMAND_TIMEOUT_S = 0.05  # the plant's command timeout (plant/node.py default)
 STALL_WINDOW_S = 0.5  # chatter is also counted without this long after a stall
-
-
-class PeriodDelays(float):
-    """A command delay that differs per period: ``t_k + delays`` is ``t_k + delays[k]``.
-
-    ``run_lockstep`` computes ``t_cmd = t_k + command_delay_s``; a float subclass with its
-    own ``__radd__`` is asked first (Python's rule for a right operand of a subtype), so the
-    engine takes the period's delay without a change of its own. Periods past the end of
-    the schedule take its last value; the float value is the schedule's mean.
-    """
-
-    delays_s: np.ndarray
-    period_s: float
-
-    def __new__(cls, delays_s: np.ndarray, period_s: float = PERIOD_S) -> PeriodDelays:
-        d = np.asarray(delays_s, dtype=float)
-        self = super().__new__(cls, float(d.mean()))
-        self.delays_s = d
-        self.period_s = period_s
-        return self
-
-    def __radd__(self, t_k: float) -> float:  # type: ignore[override]
-        k = min(max(round(t_k / self.period_s), 0), self.delays_s.size - 1)
-        return float(t_k) + float(self.delays_s[k])
 
 
 # ---------------------------------------------------------------------------
@@ -161,10 +137,10 @@ def _pct(x) -> str:
 # lockstep with real-time timing
 
 
-def lockstep_trace(maneuver: str, seed: int, delay: float,
+def lockstep_trace(maneuver: str, seed: int, delay: float | list[float],
                    faults: tuple[str, ...] = ()) -> tuple[Maneuver, Trace]:
     """One lockstep run (default options, realistic sensors) with ``command_delay_s=delay``
-    (a float or a :class:`PeriodDelays`): its maneuver and trace."""
+    (one delay, or one per period): its maneuver and trace."""
     cfg = RunConfig(maneuver=maneuver, mode="lockstep", seed=seed, faults=faults)
     man = build_maneuver(cfg)
     with tempfile.TemporaryDirectory() as tmp:
@@ -173,7 +149,8 @@ def lockstep_trace(maneuver: str, seed: int, delay: float,
     return man, records.build_trace(raw.plant_rows, raw.ecu_rows)
 
 
-def lockstep_run(maneuver: str, seed: int, delay: float, faults: tuple[str, ...] = ()) -> dict:
+def lockstep_run(maneuver: str, seed: int, delay: float | list[float],
+                 faults: tuple[str, ...] = ()) -> dict:
     """``lockstep_trace``'s worst chatter (and its signal) and max lateral error."""
     man, trace = lockstep_trace(maneuver, seed, delay, faults)
     ch = command_chatter(trace)
@@ -196,13 +173,13 @@ def lockstep(a: argparse.Namespace) -> None:
         if a.delays_from:
             steps = effect_delays(Path(a.delays_from))["steps"]
             steps = np.where(np.isfinite(steps), steps, 2.0)
-            schedules = [("measured", PeriodDelays(steps * PLANT_STEP_S))]
+            schedules = [("measured", (steps * PLANT_STEP_S).tolist())]
         elif a.share_1ms is not None:
             schedules = []
             for draw in range(a.draws):
                 one = rng.random(n) < a.share_1ms
                 schedules.append((f"draw {draw}",
-                                  PeriodDelays(np.where(one, 0.001, 0.002))))
+                                  np.where(one, 0.001, 0.002).tolist()))
         else:
             schedules = [(f"{a.delay_ms:g} ms", a.delay_ms * 1e-3)]
         for label, delay in schedules:

@@ -20,7 +20,7 @@ import gc
 import queue
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -229,7 +229,7 @@ def run_lockstep(
     out: Path,
     period_s: float = 0.010,
     ecu_offset_s: float = 0.0003,
-    command_delay_s: float = 0.002,
+    command_delay_s: float | Sequence[float] = 0.002,
     stop: Callable[[], bool] | None = None,
     bursts: bool | None = None,
 ) -> RunRecords:
@@ -243,6 +243,10 @@ def run_lockstep(
     bursts and frames as they pass. ``stop`` (checked once per
     cycle) ends the run early with the records so far (an interrupt).
 
+    ``command_delay_s``: when the ECU's commands take effect after t_k, one value for every
+    period or a schedule, one per period (the last one for the periods past its end: a
+    probe of the real-time rig's varying effect times, ``scripts/rt_chatter.py``).
+
     ``bursts``: how frames pass between the nodes. Without frame faults and foreign node
     (``None``, the default, or ``True``), each period's sensor frames go from the plant's
     encoder to the ECU's receiver and the bus log as one ``dbc.burst.FrameBurst`` (IDs,
@@ -253,6 +257,14 @@ def run_lockstep(
     python-can's virtual bus, through the fault wrappers, as on a real bus.
     """
     clock = VirtualClock()
+    delays: list[float] | None = None
+    fixed_delay_s = 0.0
+    if isinstance(command_delay_s, (int, float)):
+        fixed_delay_s = float(command_delay_s)
+    else:
+        delays = [float(d) for d in command_delay_s]
+        if not delays or not all(0.0 <= d < period_s for d in delays):
+            raise ValueError("command_delay_s: a schedule of delays in [0, period_s)")
     channel = f"lockstep-{uuid.uuid4().hex}"
     plan = FaultPlan.parse(cfg.faults)
     t_kill_plant = plan.kill_time("plant")
@@ -388,7 +400,8 @@ def run_lockstep(
                 if not direct:
                     foreign_turn(clock.t)
                     frames += log_wire()
-                t_cmd = t_k + command_delay_s
+                t_cmd = t_k + (fixed_delay_s if delays is None
+                               else delays[min(k, len(delays) - 1)])
                 integrate_to(t_cmd)
                 clock.t = t_cmd
                 if t_k < t_kill_plant:

@@ -1,4 +1,4 @@
-"""scripts/rt_chatter.py's per-period command delay reaches the lockstep engine as meant.
+"""A per-period command-delay schedule (scripts/rt_chatter.py) reaches the lockstep engine.
 
 Oracle: the engine's own fixed ``command_delay_s``. A schedule of one value everywhere
 must give the trace of that fixed delay, bit for bit; a schedule that differs in one
@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 _PATH = Path(__file__).resolve().parents[2] / "scripts" / "rt_chatter.py"
 COLUMNS = ("torque_cmd_nm_FL", "steer_cmd_rad_FR", "y_m", "yaw_rate_rad_s")
@@ -28,27 +29,29 @@ def _load():
     return mod
 
 
-def test_period_delays_add_the_periods_own_delay() -> None:
-    probe = _load()
-    d = probe.PeriodDelays(np.array([0.001, 0.002, 0.003]))
-    assert isinstance(d, float) and float(d) == 0.002
-    assert 0.0 + d == 0.001
-    assert 0.01 + d == 0.01 + 0.002
-    assert 0.02 + d == 0.02 + 0.003
-    assert 0.5 + d == 0.5 + 0.003  # past the schedule: its last value
+def test_a_bad_schedule_is_refused() -> None:
+    from sil.rig.config import RunConfig
+    from sil.rig.lockstep import run_lockstep
+    from sil.scenario import maneuvers
+
+    man = maneuvers.build("dlc-gentle", speed_mps=22.2)
+    for bad in ([], [0.002, 0.010], [-0.001]):
+        with pytest.raises(ValueError, match="schedule"):
+            run_lockstep(RunConfig(maneuver="dlc-gentle", mode="lockstep"), man.reference,
+                         0.1, Path("."), command_delay_s=bad)
 
 
 def test_a_schedule_reaches_the_lockstep_engine() -> None:
     probe = _load()
     n = 1000
     _, fixed = probe.lockstep_trace("dlc-gentle", 0, 0.001)
-    _, same = probe.lockstep_trace("dlc-gentle", 0, probe.PeriodDelays(np.full(n, 0.001)))
+    _, same = probe.lockstep_trace("dlc-gentle", 0, [0.001] * n)
     for col in COLUMNS:
         assert np.array_equal(fixed[col], same[col], equal_nan=True), col
     k = 300  # one period with its command taking effect 1 ms later
     one_late = np.full(n, 0.001)
     one_late[k] = 0.002
-    _, late = probe.lockstep_trace("dlc-gentle", 0, probe.PeriodDelays(one_late))
+    _, late = probe.lockstep_trace("dlc-gentle", 0, one_late.tolist())
     t = fixed["t_s"]
     before = t <= k * 0.01 + 1e-9
     for col in COLUMNS:
