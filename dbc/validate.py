@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import tomllib
 from collections.abc import Callable, Mapping
@@ -182,3 +183,15 @@ def path_arg(text: str) -> Path:
     if not text.strip():
         raise argparse.ArgumentTypeError("expected a path, got an empty string")
     return Path(text)
+
+
+def check_output_file(path: Path) -> None:
+    """An output file must be writable where it is asked for, checked before the run so a
+    bad path is bad input (exit 2), not a traceback at the end of the run."""
+    if not path.parent.is_dir():
+        raise InputError(f"{path}: no such folder {path.parent}")
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, expected a file name")
+    if not os.access(path.parent, os.W_OK | os.X_OK) or (path.exists()
+                                                         and not os.access(path, os.W_OK)):
+        raise InputError(f"{path}: cannot write")

@@ -20,7 +20,15 @@ import can
 
 import faults
 from dbc.bus import SendCounter, add_bus_arguments, open_bus
-from dbc.validate import BUDGET_MS, DURATION_S, InputError, OneLineParser, Range, ranged
+from dbc.validate import (
+    BUDGET_MS,
+    DURATION_S,
+    InputError,
+    OneLineParser,
+    Range,
+    check_output_file,
+    ranged,
+)
 from ecu import reference as reference_file
 from ecu.calibration import ACTUATOR_MODELS, Calibration
 from ecu.modes import ModeConfig
@@ -32,18 +40,6 @@ from ecu.runner import EcuRunner, install_signal_handlers
 RT_PRIORITY = Range(0, 99)
 CPU = Range(0, 4095)
 OVERRUNS = Range(1, 1000)
-
-
-def _check_output(path: Path) -> None:
-    """An output file must be writable where it is asked for, checked before the run so a
-    bad path is bad input (exit 2), not a traceback at the end of the run."""
-    if not path.parent.is_dir():
-        raise InputError(f"{path}: no such folder {path.parent}")
-    if path.is_dir():
-        raise InputError(f"{path}: is a folder, expected a file name")
-    if not os.access(path.parent, os.W_OK | os.X_OK) or (path.exists()
-                                                         and not os.access(path, os.W_OK)):
-        raise InputError(f"{path}: cannot write")
 
 
 def build_parser() -> OneLineParser:
@@ -89,7 +85,7 @@ def _setup(
     InputError (or ValueError/OSError from a loader)."""
     for path in (args.stats_out, args.rows_out):
         if path is not None:
-            _check_output(path)
+            check_output_file(path)
     if args.cpu is not None and hasattr(os, "sched_getaffinity"):
         allowed = sorted(os.sched_getaffinity(0))
         if args.cpu not in allowed:

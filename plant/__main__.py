@@ -16,6 +16,7 @@ from dbc.validate import (
     InputError,
     OneLineParser,
     Range,
+    check_output_file,
     ranged,
     seed,
 )
@@ -26,18 +27,6 @@ from plant.node import PlantNode
 DT_MS = Range(0.1, 5.0, unit="ms")
 TIMEOUT_MS = Range(10.0, 1000.0, unit="ms")
 RT_PRIORITY = Range(0, 99)
-
-
-def _check_output(path: Path) -> None:
-    """An output file must be writable where it is asked for, checked before the run so a
-    bad path is bad input (exit 2), not a traceback at the end of the run."""
-    if not path.parent.is_dir():
-        raise InputError(f"{path}: no such folder {path.parent}")
-    if path.is_dir():
-        raise InputError(f"{path}: is a folder, expected a file name")
-    if not os.access(path.parent, os.W_OK | os.X_OK) or (path.exists()
-                                                         and not os.access(path, os.W_OK)):
-        raise InputError(f"{path}: cannot write")
 
 
 def build_parser() -> OneLineParser:
@@ -93,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for path in (args.stats_out, args.rows_out):
             if path is not None:
-                _check_output(path)
+                check_output_file(path)
         plan = faults.FaultPlan.parse(args.fault, seed=args.fault_seed)
         params = VehicleParams.load(args.vehicle)
         plant: Plant | FmuPlant
