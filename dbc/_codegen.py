@@ -217,27 +217,32 @@ def _accept_source(spec: FrameSpec) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _builder_source(specs: tuple[FrameSpec, ...], cls: str) -> str:
+def _builder_source(specs: tuple[FrameSpec, ...], cls: str, rows: bool = False) -> str:
     """Python source of a function that assembles ``cls`` from the receive slots of
     ``specs`` (in order), None while any message has no valid frame yet: ``_fields``
-    unrolled (per-wheel fields as float64 arrays, 0.0 where no message carries a wheel)."""
-    lines = [f"def build_{cls}(slots):"]
+    unrolled (per-wheel fields as float64 arrays, 0.0 where no message carries a wheel).
+
+    ``rows``: instead ``build_rows_<cls>(rows)``, the same function from the value rows of
+    ``specs`` (row k: message k's values, in signal order), every message seen."""
+    name, source = (f"build_rows_{cls}(rows)", "rows[{k}]") if rows else (
+        f"build_{cls}(slots)", "slots[{k}].values")
+    lines = [f"def {name}:"]
     scalars: dict[str, str] = {}
     arrays: dict[str, list[str]] = {}
     for k, spec in enumerate(specs):
-        lines.append(f"    m{k} = slots[{k}].values")
+        lines.append(f"    m{k} = {source.format(k=k)}")
         for i, sig in enumerate(spec.signals):
             if sig.index is None:
                 scalars[sig.field] = f"m{k}[{i}]"
             else:
                 arrays.setdefault(sig.field, ["0.0"] * 4)[sig.index] = f"m{k}[{i}]"
-    missing = " or ".join(f"m{k} is None" for k in range(len(specs)))
-    lines += [f"    if {missing}:", "        return None"]
+    if not rows:
+        missing = " or ".join(f"m{k} is None" for k in range(len(specs)))
+        lines += [f"    if {missing}:", "        return None"]
     args = [f"{f}={v}" for f, v in scalars.items()]
     args += [f"{f}=np.array(({', '.join(v)}), dtype=np.float64)" for f, v in arrays.items()]
     lines.append(f"    return {cls}({', '.join(args)})")
     return "\n".join(lines) + "\n"
-
 
 
 def _raw_source(spec: FrameSpec) -> str:

@@ -294,26 +294,6 @@ class _RowState:
         return out
 
 
-def _rows_builder_source(specs: tuple[FrameSpec, ...], cls: str) -> str:
-    """Python source of ``build_rows_<cls>(rows)``: ``_builder_source``'s function from
-    the value rows of ``specs`` (row k: message k's values, in signal order), every
-    message seen."""
-    lines = [f"def build_rows_{cls}(rows):"]
-    scalars: dict[str, str] = {}
-    arrays: dict[str, list[str]] = {}
-    for k, spec in enumerate(specs):
-        lines.append(f"    m{k} = rows[{k}]")
-        for i, sig in enumerate(spec.signals):
-            if sig.index is None:
-                scalars[sig.field] = f"m{k}[{i}]"
-            else:
-                arrays.setdefault(sig.field, ["0.0"] * 4)[sig.index] = f"m{k}[{i}]"
-    args = [f"{f}={v}" for f, v in scalars.items()]
-    args += [f"{f}=np.array(({', '.join(v)}), dtype=np.float64)" for f, v in arrays.items()]
-    lines.append(f"    return {cls}({', '.join(args)})")
-    return "\n".join(lines) + "\n"
-
-
 class _Receiver:
     """Checks and keeps the latest valid value of every message of one direction."""
 
@@ -645,7 +625,7 @@ class SensorReceiver(_Receiver):
     def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
         super().__init__(clock)
         self._build = compile_source(_builder_source(self._specs, "Sensors"), "build_Sensors")
-        self._build_rows = compile_source(_rows_builder_source(self._specs, "Sensors"),
+        self._build_rows = compile_source(_builder_source(self._specs, "Sensors", rows=True),
                                           "build_rows_Sensors")
 
     def value(self) -> Sensors | None:
