@@ -17,6 +17,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import can
+from scripted_bus import FakeClock, ScriptedBus
 
 import dbc
 from dbc.codec import sensor_specs
@@ -26,40 +27,6 @@ from ecu.runner import EcuRunner
 PERIOD_S = 0.010
 FRAME_GAP_S = 6e-6
 N_MESSAGES = len(sensor_specs())
-
-
-class FakeClock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def __call__(self) -> float:
-        return self.t
-
-
-class StampedBus:
-    """Frames arriving at scripted times, ``timestamp`` = arrival; ``recv`` advances the
-    fake clock to a frame's arrival or the end of its timeout."""
-
-    def __init__(self, clock: FakeClock) -> None:
-        self.clock = clock
-        self.pending: list[tuple[float, can.Message]] = []
-
-    def arrive(self, t: float, msg: can.Message) -> None:
-        msg.timestamp = t
-        self.pending.append((t, msg))
-        self.pending.sort(key=lambda p: p[0])
-
-    def recv(self, timeout: float | None = None) -> can.Message | None:
-        now = self.clock.t
-        if self.pending and self.pending[0][0] <= now + (timeout or 0.0):
-            t, msg = self.pending.pop(0)
-            self.clock.t = max(now, t)
-            return msg
-        self.clock.t = now + (timeout or 0.0)
-        return None
-
-    def send(self, msg: can.Message) -> None:
-        pass
 
 
 class ReceiverCore:
@@ -73,7 +40,7 @@ class ReceiverCore:
         self.receiver.feed(msg, now)
 
 
-def script_bursts(bus: StampedBus, periods: int, silent: range = range(0)) -> None:
+def script_bursts(bus: ScriptedBus, periods: int, silent: range = range(0)) -> None:
     """The plant's bursts at k * 10 ms (one encode per period, as the plant publishes);
     the bursts of ``silent`` periods never reach the bus."""
     enc = dbc.SensorEncoder()
@@ -89,7 +56,7 @@ def run_with_hold_up(stamps: bool, silent: range = range(0)) -> dict[str, int]:
     """Releases 0.5 ms after each burst; the ECU is held up from the 4th release to 175 ms
     (releases 5-16 never happen), then drains what queued and runs on to 250 ms."""
     clock = FakeClock()
-    bus = StampedBus(clock)
+    bus = ScriptedBus(clock)
     core = ReceiverCore(clock)
     runner = EcuRunner(core, bus, period_s=PERIOD_S, clock=clock,  # type: ignore[arg-type]
                        stamp_clock=(lambda: clock.t) if stamps else None)

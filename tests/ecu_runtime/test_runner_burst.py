@@ -12,6 +12,7 @@ from types import SimpleNamespace
 
 import can
 import pytest
+from scripted_bus import FakeClock, ScriptedBus
 
 import dbc
 from dbc.codec import sensor_specs
@@ -23,41 +24,6 @@ FAST = [s.frame_id for s in SPECS if s.cycle_time_s == pytest.approx(PERIOD_S)]
 SLOW = [s.frame_id for s in SPECS if s.cycle_time_s == pytest.approx(2 * PERIOD_S)]
 FRAME_GAP_S = 6e-6
 COMMANDS = sorted(dbc.COMMAND_FRAME_IDS)
-
-
-class FakeClock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def __call__(self) -> float:
-        return self.t
-
-
-class ScriptedBus:
-    """Frames that arrive at scripted times; ``recv`` advances the fake clock. With
-    ``echo``, a sent frame comes back to the sender at once (as udp_multicast does)."""
-
-    def __init__(self, clock: FakeClock, echo: bool = False) -> None:
-        self.clock = clock
-        self.echo = echo
-        self.pending: list[tuple[float, can.Message]] = []
-
-    def send(self, msg: can.Message) -> None:
-        if self.echo:
-            self.arrive(self.clock.t, msg.arbitration_id)
-
-    def arrive(self, t: float, frame_id: int) -> None:
-        self.pending.append((t, can.Message(arbitration_id=frame_id, timestamp=t)))
-        self.pending.sort(key=lambda p: p[0])
-
-    def recv(self, timeout: float | None = None) -> can.Message | None:
-        now = self.clock.t
-        if self.pending and self.pending[0][0] <= now + (timeout or 0.0):
-            t, msg = self.pending.pop(0)
-            self.clock.t = max(now, t)
-            return msg
-        self.clock.t = now + (timeout or 0.0)
-        return None
 
 
 class StubCore:
