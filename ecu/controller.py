@@ -18,7 +18,7 @@ from dbc.types import Commands, Sensors
 from ecu.actuation import STATUS_ALPHA_ZEROED, STATUS_NONFINITE_COMMAND, Actuation
 from ecu.allocation import Allocator, effectiveness_matrix
 from ecu.allocation.constraints import ConstraintInputs
-from ecu.calibration import Calibration
+from ecu.calibration import G_MPS2, Calibration
 from ecu.estimation import WheelSpeedObserver
 from ecu.inputs import InputStage
 from ecu.loads import LoadStage
@@ -147,7 +147,7 @@ class Controller:
         for _ in range(cycles):
             out = self.step(sensors, reference)
         cal = self.cal
-        weight_n = cal.mass_kg * 9.81 * cal.mu_nominal
+        weight_n = cal.mass_kg * G_MPS2 * cal.mu_nominal
         self.allocator.solve(weight_n * np.array(self.WARM_UP_DEMAND), self._steer_now,
                              np.asarray(cal.static_fz_n, dtype=float), cal.mu_nominal,
                              self._f_prev, self._ci)
